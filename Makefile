@@ -1,0 +1,37 @@
+# Two commands do everything on a fresh machine: `make run` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: setup run test test-fast lint paper bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev,sweep]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+## Main job.
+run: $(STAMP)
+	$(BIN)/python scripts/reproduce_paper.py
+
+## The test suite (what CI runs).
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check physics learn scripts tests
+
+## The paper's Figs. 11-13 and summary.json in runs/paper/.
+paper: $(STAMP)
+	$(BIN)/python scripts/reproduce_paper.py
+
+## Throughput of simulate_batch against a per-trace loop.
+bench: $(STAMP)
+	$(BIN)/python scripts/bench_physics.py
+
+clean:
+	rm -rf runs outputs multirun .pytest_cache

@@ -1,0 +1,330 @@
+"""Strain traces at the inner liner for operating points: contact solve + ring response.
+
+``simulate_batch`` is the vectorised entry point used for datasets; ``simulate`` is the same
+code for one operating point. Pipeline per trace (all traces at once, no Python loop):
+
+1. bristle length l = l_new - wear, tread-tip radius R0 = R + h/2 + l, Omega = V / R0;
+2. contact half-length a, prescribed or from the deflection fixed point
+   a = R0 (q_ra2 rho/R0 + q_ra1 sqrt(rho/R0)) (EQUATIONS.md Sec. 6), with the vertical
+   deflection rho = ring centre deflection (undamped, vertical load) + tread compression;
+3. Unitire pressure (Eqs. 20-22) and brush stress (Eq. 23) on a uniform angle grid, projected
+   on the ring (Eq. 57), modal solution (Eqs. 50-54) and liner strain (Eqs. 58-59).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .contact import brush_stress, project_on_ring, unitire_shape
+from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
+from .ring import _dynamic_stiffness, _fourier_basis, _generalised_forces, modal_stiffness
+
+__all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate"]
+
+_GAUSS_NODES = 16  # Gauss-Legendre nodes in u for the contact fixed point
+_TABLE_POINTS = 512  # influence-function table over 0 <= phi <= asin(_A_MAX_OVER_R0)
+_A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any more
+_FIXED_POINT_TOL_M = 1e-8
+_FIXED_POINT_MAX_ITER = 60
+_BLOCK = 1024  # traces per internal block
+
+
+@dataclass(frozen=True)
+class OperatingCondition:
+    """One operating point.
+
+    Attributes
+    ----------
+    load_N : float
+        Vertical wheel load F_z [N], > 0.
+    pressure_Pa : float
+        Inflation pressure [Pa], > 0.
+    speed_mps : float
+        Forward speed [m/s], >= 0.
+    slip_ratio : float
+        Longitudinal slip ratio kappa = (Omega R_e - V)/V [-], |kappa| < 1; > 0 driving,
+        < 0 braking (SAE / ISO 8855).
+    wear_m : float
+        Tread wear [m], 0 <= wear < l.
+    """
+
+    load_N: float
+    pressure_Pa: float
+    speed_mps: float
+    slip_ratio: float = 0.0
+    wear_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Liner strain traces and per-trace diagnostics.
+
+    Attributes
+    ----------
+    phi : ndarray (n_angles,)
+        One revolution of fixed-frame angles from -pi, contact centre at 0 [rad]; a sensor
+        sweeps it forward in time, the leading edge (phi < 0) first.
+    strain : ndarray (n, n_angles) or (n_angles,)
+        Circumferential strain at the inner liner [-] (z = -y).
+    contact_half_length_m, deflection_m, Fx_N : ndarray (n,) or float
+        Contact half-length a [m], vertical deflection at the contact centre (ring + tread
+        compression) [m], longitudinal road force on the tyre [N] (+ forward).
+    sliding_fraction : ndarray (n,) or float
+        Share of the contact length where the tread slides [-].
+    omega_rad_s : ndarray (n,) or float
+        Wheel angular speed used [rad/s].
+    """
+
+    phi: np.ndarray
+    strain: np.ndarray
+    contact_half_length_m: np.ndarray
+    deflection_m: np.ndarray
+    Fx_N: np.ndarray
+    sliding_fraction: np.ndarray
+    omega_rad_s: np.ndarray
+
+
+def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, overrides):
+    """Validate every input and return (B,1) columns; no work before this succeeds."""
+    if not isinstance(params, TireParameters):
+        raise ValueError("params must be a TireParameters instance")
+    unknown = set(overrides) - set(PER_TRACE_FIELDS) - {"contact_half_length_m"}
+    if unknown:
+        raise ValueError(
+            f"unknown per-trace keyword(s) {sorted(unknown)}; valid: "
+            f"{sorted(PER_TRACE_FIELDS) + ['contact_half_length_m']}"
+        )
+    if isinstance(n_angles, bool) or not isinstance(n_angles, (int, np.integer)):
+        raise ValueError(f"n_angles must be an integer, got {n_angles!r}")
+    if n_angles < 2 * params.n_modes + 2:
+        raise ValueError(
+            f"n_angles must be >= 2 * n_modes + 2 = {2 * params.n_modes + 2} to resolve every mode"
+        )
+    named = {
+        "load_N": load_N, "pressure_Pa": pressure_Pa, "speed_mps": speed_mps,
+        "slip_ratio": slip_ratio, "wear_m": wear_m, **overrides,
+    }
+    arrays = {}
+    for name, value in named.items():
+        arr = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+        arrays[name] = arr
+    try:
+        bshape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+    except ValueError:
+        shapes = {k: a.shape for k, a in arrays.items()}
+        raise ValueError(f"inputs do not broadcast together: {shapes}") from None
+    if len(bshape) > 1:
+        raise ValueError(f"inputs must be scalars or 1-D per-trace arrays, broadcast shape {bshape}")
+    B = bshape[0] if bshape else 1
+    cols = {k: np.broadcast_to(a, (B,)).astype(float)[:, None] for k, a in arrays.items()}
+
+    def need(name, ok, rng):
+        if not np.all(ok):
+            v = cols[name]
+            raise ValueError(f"{name} must lie in {rng}, got {v.min():g}..{v.max():g}")
+
+    need("load_N", cols["load_N"] > 0, "(0, inf) N")
+    need("pressure_Pa", cols["pressure_Pa"] > 0, "(0, inf) Pa")
+    need("speed_mps", cols["speed_mps"] >= 0, "[0, inf) m/s")
+    need("slip_ratio", np.abs(cols["slip_ratio"]) < 1, "(-1, 1)")
+    p = {f.name: getattr(params, f.name) for f in fields(params) if f.name != "n_modes"}
+    p.update({k: cols[k] for k in overrides if k in PER_TRACE_FIELDS})
+    check_parameter_values(p)
+    l_new = np.broadcast_to(np.asarray(p["l"], dtype=float), (B, 1))
+    need("wear_m", (cols["wear_m"] >= 0) & (cols["wear_m"] < l_new), "[0, l) with l the new tread thickness")
+    if "contact_half_length_m" in cols:
+        R0 = p["R"] + 0.5 * p["h"] + l_new - cols["wear_m"]
+        need("contact_half_length_m",
+             (cols["contact_half_length_m"] > 0) & (cols["contact_half_length_m"] < _A_MAX_OVER_R0 * R0),
+             f"(0, {_A_MAX_OVER_R0} * outer radius)")
+    # Every Unitire shape must stay non-negative (|B| <= 1); raises naming unitire_skew.
+    unitire_shape(np.zeros(1), p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
+    return B, cols, p
+
+
+def _table_lookup(table, step, phi_abs):
+    """Linear interpolation of per-trace tables (B, T) on a uniform grid at phi_abs (B, M)."""
+    pos = phi_abs / step
+    i0 = np.minimum(pos.astype(np.int64), table.shape[1] - 2)
+    f = pos - i0
+    flat = i0 + (np.arange(table.shape[0]) * table.shape[1])[:, None]
+    lo, hi = table.ravel()[flat], table.ravel()[flat + 1]
+    return lo + f * (hi - lo)
+
+
+def _solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
+    """Contact half-length a [m] from the deflection fixed point (EQUATIONS.md Sec. 6).
+
+    The undamped ring's centre deflection under the vertical Unitire load is
+    -W(0) = (F_z / (2R)) sum_j w_j eta(u_j) H(|phi_j|),  H = cos(phi) G_c + sin(phi) G_s,
+    with G_c = (1/pi) sum n^2 cos(n phi)/K_n and G_s = (1/pi) sum n (1 + (1 - n^2) l/R)
+    sin(n phi)/K_n, the influence functions of a radial and a tangential (+ bristle moment)
+    load on W(0). H is tabulated once per trace so that each iteration is a cheap lookup.
+    """
+    R, b = p["R"], p["b"]
+    n = np.arange(1, n_modes + 1)
+    K, _ = modal_stiffness(p, pressure, 0.0, n)  # (B, N), speed-free (EQUATIONS.md Sec. 4)
+    phi_max = np.arcsin(_A_MAX_OVER_R0)
+    step = phi_max / (_TABLE_POINTS - 1)
+    t = step * np.arange(_TABLE_POINTS)
+    cos_nt, sin_nt = np.cos(np.outer(n, t)), np.sin(np.outer(n, t))
+    G_c = ((n**2) / K) @ cos_nt / np.pi
+    G_s = ((n * (1 + (1 - n**2) * l_cur / R)) / K) @ sin_nt / np.pi
+    H = np.cos(t) * G_c + np.sin(t) * G_s
+    u, wq = np.polynomial.legendre.leggauss(_GAUSS_NODES)
+    eta = unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])  # (B, M)
+    eta0 = unitire_shape(np.zeros(1), p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
+    weight = (Fz / (2 * R)) * wq * eta
+    tread_compliance = Fz * eta0 * l_cur / (b * p["E_tread"])  # rho_tread * 2a [m^2]
+
+    def deflection(a):
+        phi = np.arcsin(np.abs(u) * a / R0)
+        ring = np.sum(weight * _table_lookup(H, step, phi), axis=1, keepdims=True)
+        return ring + tread_compliance / (2 * a)
+
+    def contact_half_length(rho):
+        r = np.maximum(rho, 0.0) / R0
+        return np.minimum(R0 * (p["q_ra2"] * r + p["q_ra1"] * np.sqrt(r)), _A_MAX_OVER_R0 * R0)
+
+    a = contact_half_length(Fz / 2.0e5)  # start from a 200 kN/m tyre
+    for _ in range(_FIXED_POINT_MAX_ITER):
+        a_next = contact_half_length(deflection(a))
+        done = np.max(np.abs(a_next - a)) < _FIXED_POINT_TOL_M
+        a = a_next
+        if done:
+            break
+    else:
+        raise RuntimeError("contact half-length fixed point did not converge")
+    if np.any(a >= _A_MAX_OVER_R0 * R0 * (1 - 1e-9)):
+        raise ValueError("load_N too high for this pressure: the contact would exceed 0.45 R0")
+    return a
+
+
+def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m,
+                   n_angles: int = 1024, load_grid: int = 2048, **per_trace) -> SimulationResult:
+    """Liner strain traces for many operating points at once.
+
+    Parameters
+    ----------
+    params : TireParameters
+        The tyre (``docs/physics.md`` for every default).
+    load_N : array_like
+        Vertical load F_z [N], > 0.
+    pressure_Pa : array_like
+        Inflation pressure [Pa], > 0.
+    speed_mps : array_like
+        Forward speed [m/s], >= 0.
+    slip_ratio : array_like
+        Slip ratio kappa [-], |kappa| < 1, > 0 driving, < 0 braking.
+    wear_m : array_like
+        Tread wear [m], 0 <= wear < params.l.
+    n_angles : int
+        Points per revolution of the output trace (>= 2 n_modes + 2).
+    load_grid : int
+        Points per revolution of the grid on which the contact loads are integrated.
+    **per_trace : array_like
+        Per-trace values of any scalar field of :class:`TireParameters` (``mu_s``, ``mu_d``,
+        ``k_x``, ``zeta``, ``k_w``, ``k_v``, ``E``, ``unitire_n``, ``unitire_lambda``,
+        ``unitire_skew``, ...) and ``contact_half_length_m`` [m] to prescribe a instead of
+        solving for it. Everything broadcasts together to n traces.
+
+    Returns
+    -------
+    SimulationResult
+        ``strain`` (n, n_angles) and per-trace diagnostics.
+
+    Raises
+    ------
+    ValueError
+        Naming the first invalid input, before any computation.
+    """
+    B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, per_trace)
+    if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
+        raise ValueError(f"load_grid must be an integer >= 256, got {load_grid!r}")
+    # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass.
+    parts = []
+    for start in range(0, B, _BLOCK):
+        sl = slice(start, min(start + _BLOCK, B))
+        cb = {k: v[sl] for k, v in c.items()}
+        pb = {k: (v[sl] if np.ndim(v) == 2 else v) for k, v in p.items()}
+        parts.append(_simulate_block(pb, cb, params.n_modes, n_angles, load_grid))
+    phi_out = -np.pi + 2 * np.pi * np.arange(n_angles) / n_angles
+    cat = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+    return SimulationResult(phi=phi_out, **cat)
+
+
+def _simulate_block(p, c, nm, n_angles, load_grid):
+    """simulate_batch on validated (B, 1) columns; returns a dict of result arrays."""
+    Fz, pressure, slip = c["load_N"], c["pressure_Pa"], c["slip_ratio"]
+    l_cur = p["l"] - c["wear_m"]
+    R0 = p["R"] + 0.5 * p["h"] + l_cur
+    omega = c["speed_mps"] / R0
+    if "contact_half_length_m" in c:
+        a = c["contact_half_length_m"]
+    else:
+        a = _solve_contact_half_length(p, Fz, pressure, l_cur, R0, nm)
+
+    # Uniform load grid spanning the largest contact; smaller contacts are zero beyond a.
+    h = 2 * np.pi / load_grid
+    half = int(np.ceil(np.max(np.arcsin(a / R0)) / h)) + 1
+    half = -(-half // 16) * 16  # round up so that the cached Fourier basis is reused
+    key = (-half * h, h, 2 * half + 1)
+    phi = key[0] + h * np.arange(key[2])  # ascending: leading edge first
+    x = -R0 * np.sin(phi)
+    u = x / a
+    q_z = (Fz / (2 * a)) * unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
+    tau, sliding = brush_stress(x, a, q_z, slip, p["k_x"], p["mu_s"], p["mu_d"])
+    q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, p["R"], R0, l_cur)
+    dx = R0 * np.cos(phi) * h
+    Fx = np.sum(tau * dx, axis=1)
+    slide_frac = np.sum(sliding * dx, axis=1) / (2 * a[:, 0])
+
+    n = np.arange(nm + 1)
+    C = _generalised_forces(key, q_w, q_v, q_beta, p["R"], nm) / _dynamic_stiffness(p, pressure, omega, n)
+    # Vertical deflection = ring centre deflection -W(0) + tread compression at the centre.
+    tread = q_z[:, half:half + 1] * l_cur / (p["b"] * p["E_tread"])
+    deflection = np.real(np.sum(1j * n * C, axis=1)) + tread[:, 0]
+
+    # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi),
+    # S_n = (z / R^2) i (n - n^3) C_n with z = -y, as one real matrix product.
+    S = (-p["y"] / p["R"] ** 2) * 1j * (n - n**3) * C
+    cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
+    strain = np.concatenate([S.real, -S.imag], axis=1) @ cos_sin
+    return {
+        "strain": strain,
+        "contact_half_length_m": a[:, 0].copy(),
+        "deflection_m": deflection,
+        "Fx_N": Fx,
+        "sliding_fraction": slide_frac,
+        "omega_rad_s": omega[:, 0].copy(),
+    }
+
+
+def simulate(params: TireParameters, condition: OperatingCondition | dict, **kwargs) -> SimulationResult:
+    """One operating point, through :func:`simulate_batch`; arrays lose the trace axis.
+
+    ``condition`` is an :class:`OperatingCondition` or a dict with its fields. Keyword
+    arguments go to :func:`simulate_batch` (``n_angles``, per-trace parameter values, ...).
+    """
+    if isinstance(condition, dict):
+        try:
+            condition = OperatingCondition(**condition)
+        except TypeError as err:
+            raise ValueError(f"condition: {err}") from None
+    if not isinstance(condition, OperatingCondition):
+        raise ValueError("condition must be an OperatingCondition or a dict of its fields")
+    r = simulate_batch(params, condition.load_N, condition.pressure_Pa, condition.speed_mps,
+                       condition.slip_ratio, condition.wear_m, **kwargs)
+    return SimulationResult(
+        phi=r.phi,
+        strain=r.strain[0],
+        contact_half_length_m=float(r.contact_half_length_m[0]),
+        deflection_m=float(r.deflection_m[0]),
+        Fx_N=float(r.Fx_N[0]),
+        sliding_fraction=float(r.sliding_fraction[0]),
+        omega_rad_s=float(r.omega_rad_s[0]),
+    )
