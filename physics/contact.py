@@ -3,8 +3,9 @@
 Conventions (``docs/physics.md``): road coordinate x positive forward (direction of travel),
 contact from the trailing edge x = -a to the leading edge x = +a, u = x / a. Longitudinal
 stress ``tau`` is the road's force on the tyre per unit contact length, positive forward.
-Ring angle phi is measured from the contact centre in the direction of material motion, so a
-tread point at phi touches the road at x = -R_c sin(phi); the leading edge is at phi < 0.
+Ring angle phi is measured from the contact centre in the direction of material motion; the
+flattened, inextensible ring puts the belt point at arc length R phi above x = -R phi, so the
+leading edge is at phi < 0.
 
 All functions are unit-free array kernels (SI in, SI out) that broadcast over leading axes.
 """
@@ -110,33 +111,35 @@ def brush_stress(x, a, q_z, slip_ratio, k_x, mu_s, mu_d):
     return np.where(inside, tau, 0.0), sliding
 
 
-def project_on_ring(phi, q_z, tau, R, R_c, l):
+def project_on_ring(phi, q_z, tau, l):
     """Ring loads from road loads (Eq. 57) [per unit length of the neutral line].
 
-    The road force per unit road length (tau forward, q_z upward) acts at the tread tip at
-    ring angle phi, with x = -R_c sin(phi) and |dx| = R_c cos(phi) dphi. Per unit neutral-line
-    length (R dphi) it is scaled by J = R_c cos(phi) / R and resolved on e_r (outward) and
-    e_theta (direction of material motion):
+    The inextensible ring keeps its length when the contact flattens it, so the belt point
+    above road coordinate x is the one at arc length -x from the contact centre: x = -R phi
+    and a road load per unit road length is a ring load per unit neutral-line length. It is
+    resolved on the undeformed e_r (outward) and e_theta (direction of material motion):
 
-        q_w   = -J (q_z cos phi + tau sin phi)     radial   [N/m]
-        q_v   =  J (q_z sin phi - tau cos phi)     tangential [N/m]
-        q_beta = l q_v                             moment of the tip force about the ring [N]
+        q_w    = -(q_z cos phi + tau sin phi)     radial [N/m]
+        q_v    =   q_z sin phi - tau cos phi      tangential [N/m]
+        q_beta = -l tau cos phi                   bristle moment [N m/m]
 
-    The paper drops the small tangential part of q_z; it is kept here so that the resultants
-    are exactly F_z vertically and F_x longitudinally (a tested property), and so that the
-    bristle moment includes every force normal to the bristle.
+    q_beta = l * (tangential part of the longitudinal stress) is Eq. 57 (the paper's
+    q_beta = l tau_x): the tangential tip force acts on the ring through the bristle of length
+    l, which is how wear enters. The paper drops the tangential part q_z sin(phi) of the
+    vertical load; it is kept in q_v here so that the ring loads balance F_z vertically and
+    F_x longitudinally exactly (a tested property), but it carries no bristle moment: in the
+    flattened contact the bristles stand normal to the road, so the vertical force has no arm.
+    At zero longitudinal stress the bristle length therefore has no effect, as in the paper.
 
     Parameters
     ----------
     phi : ndarray, shape (..., G)
-        Ring angles of the load points [rad].
+        Ring angles of the load points [rad], phi = -x / R.
     q_z, tau : ndarray, shape (..., G)
         Vertical and longitudinal road loads per unit road length [N/m].
-    R, R_c, l : array_like, shape (..., 1)
-        Neutral-line radius, tread-tip radius used for the x(phi) map, bristle length [m].
+    l : array_like, shape (..., 1)
+        Bristle length (current tread thickness) [m].
     """
     c, s = np.cos(phi), np.sin(phi)
-    J = R_c * c / R
-    q_w = -J * (q_z * c + tau * s)
-    q_v = J * (q_z * s - tau * c)
-    return q_w, q_v, l * q_v
+    q_v_tau = -tau * c
+    return -(q_z * c + tau * s), q_z * s + q_v_tau, l * q_v_tau

@@ -24,7 +24,8 @@ from .ring import _dynamic_stiffness, _fourier_basis, _generalised_forces, modal
 __all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate"]
 
 _GAUSS_NODES = 16  # Gauss-Legendre nodes in u for the contact fixed point
-_TABLE_POINTS = 512  # influence-function table over 0 <= phi <= asin(_A_MAX_OVER_R0)
+_TABLE_POINTS = 512  # influence-function table over 0 <= phi <= _TABLE_PHI_MAX
+_TABLE_PHI_MAX = 0.6  # rad; above any contact angle a / R allowed by _A_MAX_OVER_R0
 _A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any more
 _FIXED_POINT_TOL_M = 1e-8
 _FIXED_POINT_MAX_ITER = 60
@@ -161,19 +162,19 @@ def _solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
 
     The undamped ring's centre deflection under the vertical Unitire load is
     -W(0) = (F_z / (2R)) sum_j w_j eta(u_j) H(|phi_j|),  H = cos(phi) G_c + sin(phi) G_s,
-    with G_c = (1/pi) sum n^2 cos(n phi)/K_n and G_s = (1/pi) sum n (1 + (1 - n^2) l/R)
-    sin(n phi)/K_n, the influence functions of a radial and a tangential (+ bristle moment)
-    load on W(0). H is tabulated once per trace so that each iteration is a cheap lookup.
+    phi_j = a u_j / R (Gauss-Legendre nodes u_j, weights w_j; x = -R phi),
+    with G_c = (1/pi) sum n^2 cos(n phi)/K_n and G_s = (1/pi) sum n sin(n phi)/K_n, the
+    influence functions of a radial and a tangential load on W(0) (the vertical load carries
+    no bristle moment, see ``project_on_ring``). H is tabulated once per trace so that each iteration is a cheap lookup.
     """
     R, b = p["R"], p["b"]
     n = np.arange(1, n_modes + 1)
     K, _ = modal_stiffness(p, pressure, 0.0, n)  # (B, N), speed-free (EQUATIONS.md Sec. 4)
-    phi_max = np.arcsin(_A_MAX_OVER_R0)
-    step = phi_max / (_TABLE_POINTS - 1)
+    step = _TABLE_PHI_MAX / (_TABLE_POINTS - 1)
     t = step * np.arange(_TABLE_POINTS)
     cos_nt, sin_nt = np.cos(np.outer(n, t)), np.sin(np.outer(n, t))
     G_c = ((n**2) / K) @ cos_nt / np.pi
-    G_s = ((n * (1 + (1 - n**2) * l_cur / R)) / K) @ sin_nt / np.pi
+    G_s = (n / K) @ sin_nt / np.pi
     H = np.cos(t) * G_c + np.sin(t) * G_s
     u, wq = np.polynomial.legendre.leggauss(_GAUSS_NODES)
     eta = unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])  # (B, M)
@@ -182,7 +183,7 @@ def _solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
     tread_compliance = Fz * eta0 * l_cur / (b * p["E_tread"])  # rho_tread * 2a [m^2]
 
     def deflection(a):
-        phi = np.arcsin(np.abs(u) * a / R0)
+        phi = np.minimum(np.abs(u) * a / R, _TABLE_PHI_MAX)
         ring = np.sum(weight * _table_lookup(H, step, phi), axis=1, keepdims=True)
         return ring + tread_compliance / (2 * a)
 
@@ -270,16 +271,16 @@ def _simulate_block(p, c, nm, n_angles, load_grid):
 
     # Uniform load grid spanning the largest contact; smaller contacts are zero beyond a.
     h = 2 * np.pi / load_grid
-    half = int(np.ceil(np.max(np.arcsin(a / R0)) / h)) + 1
+    half = int(np.ceil(np.max(a / p["R"]) / h)) + 1
     half = -(-half // 16) * 16  # round up so that the cached Fourier basis is reused
     key = (-half * h, h, 2 * half + 1)
     phi = key[0] + h * np.arange(key[2])  # ascending: leading edge first
-    x = -R0 * np.sin(phi)
+    x = -p["R"] * phi  # the flattened inextensible ring: arc length = road length
     u = x / a
     q_z = (Fz / (2 * a)) * unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
     tau, sliding = brush_stress(x, a, q_z, slip, p["k_x"], p["mu_s"], p["mu_d"])
-    q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, p["R"], R0, l_cur)
-    dx = R0 * np.cos(phi) * h
+    q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, l_cur)
+    dx = p["R"] * h
     Fx = np.sum(tau * dx, axis=1)
     slide_frac = np.sum(sliding * dx, axis=1) / (2 * a[:, 0])
 

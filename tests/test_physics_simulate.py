@@ -1,0 +1,191 @@
+"""simulate_batch / simulate: shape of the trace, contact solve, wear, vectorisation, errors."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from physics import OperatingCondition, TireParameters, simulate, simulate_batch
+
+V40 = 40 / 3.6
+P210 = 2.1e5
+
+
+def peaks(phi, strain):
+    """Tensile peak, leading (phi < 0) and trailing (phi > 0) compressive peaks [-]."""
+    return strain.max(), strain[phi < 0].min(), strain[phi > 0].min()
+
+
+def test_one_tensile_two_compressive_shape_with_tension_at_centre():
+    r = simulate(TireParameters(), OperatingCondition(3800.0, P210, V40, 0.01, 0.0))
+    phi, e = r.phi, r.strain
+    a_phi = r.contact_half_length_m / TireParameters().R
+    centre = np.argmin(np.abs(phi))
+    assert e[centre] > 0  # tension at the liner at the contact centre
+    assert abs(phi[np.argmax(e)]) < 0.5 * a_phi
+    lead, trail = np.argmin(np.where(phi < 0, e, np.inf)), np.argmin(np.where(phi > 0, e, np.inf))
+    assert e[lead] < 0 and e[trail] < 0
+    assert 0.7 * a_phi < -phi[lead] < 2.0 * a_phi and 0.7 * a_phi < phi[trail] < 2.0 * a_phi
+    # Far from the contact the ring is barely strained.
+    far = np.abs(phi) > 1.5
+    assert np.abs(e[far]).max() < 0.1 * e.max()
+    # Exactly one tensile lobe: the strain crosses zero once on each side around the peak.
+    inside = e[np.abs(phi) < 3 * a_phi] > 0
+    assert np.count_nonzero(np.diff(inside.astype(int)) != 0) == 2
+
+
+def test_symmetric_when_damping_skew_and_slip_vanish():
+    p = TireParameters(zeta=0.0, unitire_skew=0.0)
+    r = simulate(p, OperatingCondition(3800.0, P210, V40, 0.0, 0.002))
+    e = r.strain
+    mirrored = np.roll(e[::-1], 1)  # phi_k -> -phi_k on the grid starting at -pi
+    assert_allclose(e, mirrored, atol=1e-9 * np.abs(e).max())
+
+
+def test_damping_makes_trace_asymmetric_towards_trailing_edge():
+    r0 = simulate(TireParameters(zeta=0.0, unitire_skew=0.0), OperatingCondition(3800.0, P210, V40, 0.0))
+    r1 = simulate(TireParameters(zeta=0.08, unitire_skew=0.0), OperatingCondition(3800.0, P210, V40, 0.0))
+    def centroid(r):
+        near = np.abs(r.phi) < 1.0
+        t = np.clip(r.strain[near], 0, None)
+        return np.sum(r.phi[near] * t) / np.sum(t)
+
+    assert abs(centroid(r0)) < 1e-9 and centroid(r1) > 1e-4
+
+
+def test_undamped_trace_independent_of_speed():
+    p = TireParameters(zeta=0.0)
+    a = simulate_batch(p, 3800.0, P210, np.array([1.0, 10.0, 40.0]), 0.02, 0.003)
+    assert_allclose(a.strain[1:], np.broadcast_to(a.strain[0], (2, a.strain.shape[1])),
+                    atol=1e-12 * np.abs(a.strain).max())
+
+
+def test_contact_length_and_deflection_in_passenger_tyre_range():
+    """205/55R16 at 3-4.6 kN, 2.1 bar: 2a ~ 110-160 mm, deflection ~ 10-20 mm; both grow with load."""
+    loads = np.arange(3000.0, 4601.0, 400.0)
+    r = simulate_batch(TireParameters(), loads, P210, V40, 0.01, 0.0)
+    length_mm, defl_mm = 2e3 * r.contact_half_length_m, 1e3 * r.deflection_m
+    assert np.all((length_mm > 100) & (length_mm < 170))
+    assert np.all((defl_mm > 8) & (defl_mm < 22))
+    assert np.all(np.diff(length_mm) > 0) and np.all(np.diff(defl_mm) > 0)
+    higher_p = simulate_batch(TireParameters(), 3800.0, np.array([1.9e5, 2.3e5]), V40, 0.01, 0.0)
+    assert higher_p.deflection_m[1] < higher_p.deflection_m[0]
+
+
+def test_contact_fixed_point_is_consistent():
+    """The solved a satisfies a = R0 (q_ra2 rho/R0 + q_ra1 sqrt(rho/R0)) with rho the deflection."""
+    p = TireParameters(zeta=0.0)
+    r = simulate(p, OperatingCondition(4000.0, P210, 0.0, 0.0, 0.0))
+    R0 = p.outer_radius_new
+    rho = r.deflection_m
+    a = R0 * (p.q_ra2 * rho / R0 + p.q_ra1 * np.sqrt(rho / R0))
+    assert r.contact_half_length_m == pytest.approx(a, rel=2e-3)
+
+
+def test_prescribed_contact_half_length_is_used():
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.0, 0.0, contact_half_length_m=np.array([0.05, 0.07]))
+    assert_allclose(r.contact_half_length_m, [0.05, 0.07])
+    assert not np.allclose(r.strain[0], r.strain[1])
+
+
+def test_wear_has_no_effect_without_longitudinal_stress_but_does_with_slip():
+    """Wear acts through the bristle moment q_beta = l tau (Eq. 57): zero slip -> no effect."""
+    p = TireParameters()
+    a = simulate_batch(p, 3800.0, P210, V40, 0.0, np.array([0.0, 0.006]), contact_half_length_m=0.06)
+    assert_allclose(a.strain[0], a.strain[1], atol=1e-3 * np.abs(a.strain).max())
+    b = simulate_batch(p, 3800.0, P210, V40, 0.02, np.array([0.0, 0.006]), contact_half_length_m=0.06)
+    assert np.abs(b.strain[0] - b.strain[1]).max() > 0.01 * np.abs(b.strain).max()
+
+
+def test_wear_trend_under_driving_matches_paper():
+    """Sec. 5 (Fig. 13): tensile and both compressive peaks shrink as the tread wears
+    (driving at kappa = 0.02; docs/physics.md lists where the trend reverses)."""
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.02, np.arange(7) * 1e-3)
+    pk = np.array([peaks(r.phi, e) for e in r.strain])
+    assert np.all(np.diff(pk[:, 0]) < 0)  # tensile peak decreases
+    assert np.all(np.diff(np.abs(pk[:, 1])) < 0)  # leading compressive magnitude decreases
+    assert np.all(np.diff(np.abs(pk[:, 2])) < 0)  # trailing compressive magnitude decreases
+
+
+def test_longitudinal_force_sign_and_slip_stiffness():
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, np.array([-0.002, 0.002, 0.5]), 0.0)
+    a = r.contact_half_length_m[1]
+    assert r.Fx_N[0] < 0 < r.Fx_N[1]
+    assert r.Fx_N[1] == pytest.approx(2 * TireParameters().k_x * a**2 * 0.002, rel=2e-2)
+    assert r.Fx_N[2] == pytest.approx(0.8 * 3800.0, rel=2e-2)
+    assert r.sliding_fraction[2] > 0.95
+
+
+def test_batch_equals_single_and_per_trace_parameters_broadcast():
+    p = TireParameters()
+    loads = np.array([3000.0, 4200.0, 5000.0])
+    mu = np.array([0.6, 0.9, 1.1])
+    batch = simulate_batch(p, loads, P210, V40, 0.05, 0.002, mu_s=mu, mu_d=0.8 * mu, zeta=0.03)
+    for i in range(3):
+        single = simulate(p.replace(mu_s=mu[i], mu_d=0.8 * mu[i], zeta=0.03),
+                          dict(load_N=loads[i], pressure_Pa=P210, speed_mps=V40, slip_ratio=0.05, wear_m=0.002))
+        # Equal up to the contact fixed point's tolerance (1e-8 m on a).
+        assert_allclose(batch.strain[i], single.strain, rtol=0, atol=1e-6 * np.abs(single.strain).max())
+        assert batch.Fx_N[i] == pytest.approx(single.Fx_N, rel=1e-6)
+
+
+def test_load_grid_converged():
+    p = TireParameters()
+    a = simulate_batch(p, 3800.0, P210, V40, 0.03, 0.003)
+    b = simulate_batch(p, 3800.0, P210, V40, 0.03, 0.003, load_grid=8192)
+    assert np.abs(a.strain - b.strain).max() < 5e-3 * np.abs(b.strain).max()
+
+
+def test_modes_converge_for_paper_case():
+    a = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.01, 0.0, contact_half_length_m=0.062)
+    b = simulate_batch(TireParameters(n_modes=120), 3800.0, P210, V40, 0.01, 0.0, contact_half_length_m=0.062)
+    pa, pb = np.array(peaks(a.phi, a.strain[0])), np.array(peaks(b.phi, b.strain[0]))
+    assert_allclose(pa, pb, rtol=0.03)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(load_N=-100.0), "load_N"),
+        (dict(load_N=0.0), "load_N"),
+        (dict(load_N=np.nan), "load_N"),
+        (dict(pressure_Pa=0.0), "pressure_Pa"),
+        (dict(speed_mps=-1.0), "speed_mps"),
+        (dict(speed_mps=np.inf), "speed_mps"),
+        (dict(slip_ratio=1.0), "slip_ratio"),
+        (dict(slip_ratio=-1.2), "slip_ratio"),
+        (dict(wear_m=-0.001), "wear_m"),
+        (dict(wear_m=0.01076), "wear_m"),
+        (dict(wear_m=np.array([0.0, 0.02])), "wear_m"),
+        (dict(load_N=np.ones(3), wear_m=np.zeros(4)), "broadcast"),
+        (dict(n_angles=64), "n_angles"),
+        (dict(mu_s=np.array([1.0, -1.0])), "mu_s"),
+        (dict(zeta=2.0), "zeta"),
+        (dict(unitire_skew=0.29), "unitire_skew"),
+        (dict(bogus=1.0), "bogus"),
+        (dict(contact_half_length_m=0.5), "contact_half_length_m"),
+        (dict(load_N=60000.0), "load_N"),
+    ],
+)
+def test_simulate_batch_rejects_bad_input(kwargs, match):
+    args = dict(load_N=3800.0, pressure_Pa=P210, speed_mps=V40, slip_ratio=0.0, wear_m=0.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        simulate_batch(TireParameters(), **args)
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("R", -0.3, "R"), ("h", 0.0, "h"), ("E", np.nan, "E"), ("k_w", -1.0, "k_w"),
+        ("zeta", -0.1, "zeta"), ("mu_d", 1.5, "mu_d"), ("n_modes", 1, "n_modes"),
+        ("n_modes", 60.0, "n_modes"), ("unitire_lambda", -1.0, "unitire_lambda"),
+    ],
+)
+def test_tire_parameters_validation(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        TireParameters(**{field: value})
+
+
+def test_simulate_rejects_bad_condition():
+    with pytest.raises(ValueError, match="condition"):
+        simulate(TireParameters(), {"load_N": 3800.0})
