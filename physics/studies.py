@@ -1,0 +1,109 @@
+"""The paper's parameter studies (Sec. 4.2, Figs. 11-12; Sec. 5, Fig. 13) and trend checks.
+
+Pure computation, used by ``scripts/reproduce_paper.py`` and the tests; plotting and file
+writing live in the script.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .parameters import TireParameters
+from .simulate import simulate_batch
+
+__all__ = ["trace_peaks", "run_study", "PAPER_TRENDS", "trend_direction", "STUDY_VARIABLE"]
+
+#: Which input each study sweeps.
+STUDY_VARIABLE = {"fig11": "load_N", "fig12": "pressure_kPa", "fig13": "wear_mm"}
+
+#: Trends the paper states, as the direction of each peak's MAGNITUDE when the study's
+#: variable increases (Sec. 4.2 for Figs. 11-12, Sec. 5 for Fig. 13); "trailing_minus_leading"
+#: is |trailing| - |leading| compressive magnitude (Nishiyama's wear indicator, Sec. 5).
+PAPER_TRENDS = {
+    "fig11": {"tensile": "decreases", "leading_compressive": "increases", "trailing_compressive": "increases"},
+    "fig12": {"tensile": "increases", "leading_compressive": "decreases", "trailing_compressive": "decreases"},
+    "fig13": {"tensile": "decreases", "leading_compressive": "decreases", "trailing_compressive": "decreases",
+              "trailing_minus_leading": "increases"},
+}
+
+
+def trace_peaks(phi, strain):
+    """Tensile peak and the leading / trailing compressive peaks of liner strain traces.
+
+    Parameters
+    ----------
+    phi : ndarray (K,)
+        Angles [rad], contact centre at 0, leading edge at phi < 0.
+    strain : ndarray (..., K)
+        Strain [-].
+
+    Returns
+    -------
+    dict of ndarray
+        ``tensile`` (max over |phi| < pi/2), ``leading_compressive`` (min over -pi/2 < phi < 0),
+        ``trailing_compressive`` (min over 0 < phi < pi/2) [-], and their angles ``*_phi`` [rad].
+    """
+    near = np.abs(phi) < np.pi / 2
+    lead = near & (phi < 0)
+    trail = near & (phi > 0)
+    out = {}
+    for name, mask, fn in (("tensile", near, np.argmax), ("leading_compressive", lead, np.argmin),
+                           ("trailing_compressive", trail, np.argmin)):
+        idx = np.flatnonzero(mask)
+        k = idx[fn(strain[..., idx], axis=-1)]
+        out[name] = np.take_along_axis(strain, np.asarray(k)[..., None], axis=-1)[..., 0]
+        out[name + "_phi"] = phi[k]
+    return out
+
+
+def run_study(params: TireParameters, *, load_N, pressure_kPa, wear_mm, speed_kmh, slip_ratio,
+              n_angles=1024):
+    """Simulate one study (arrays broadcast) and return the traces and one dict per case.
+
+    Inputs in the paper's units: load [N], pressure [kPa], wear [mm], speed [km/h]. Each case
+    carries ``load_N``, ``pressure_kPa``, ``speed_kmh``, ``wear_mm``, ``slip_ratio``,
+    ``tensile_peak_ue``, ``leading_compressive_peak_ue``, ``trailing_compressive_peak_ue``
+    (microstrain; compressive peaks negative), ``contact_length_mm`` and ``deflection_mm``.
+    """
+    load, p_kpa, wear, v_kmh, slip = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (load_N, pressure_kPa, wear_mm, speed_kmh, slip_ratio))
+    )
+    r = simulate_batch(params, load, p_kpa * 1e3, v_kmh / 3.6, slip, wear * 1e-3, n_angles=n_angles)
+    pk = trace_peaks(r.phi, r.strain)
+    cases = [
+        {
+            "load_N": float(load[i]), "pressure_kPa": float(p_kpa[i]), "speed_kmh": float(v_kmh[i]),
+            "wear_mm": float(wear[i]), "slip_ratio": float(slip[i]),
+            "tensile_peak_ue": float(1e6 * pk["tensile"][i]),
+            "leading_compressive_peak_ue": float(1e6 * pk["leading_compressive"][i]),
+            "trailing_compressive_peak_ue": float(1e6 * pk["trailing_compressive"][i]),
+            "contact_length_mm": float(2e3 * r.contact_half_length_m[i]),
+            "deflection_mm": float(1e3 * r.deflection_m[i]),
+            "Fx_N": float(r.Fx_N[i]),
+        }
+        for i in range(load.size)
+    ]
+    return r, cases
+
+
+def trend_direction(values) -> str:
+    """'increases', 'decreases' (strictly monotone) or 'mixed' for a sequence."""
+    d = np.diff(np.asarray(values, dtype=float))
+    if np.all(d > 0):
+        return "increases"
+    if np.all(d < 0):
+        return "decreases"
+    return "mixed"
+
+
+def case_trends(cases) -> dict:
+    """Direction of each peak's magnitude along a study's cases (ordered by its variable)."""
+    t = np.array([c["tensile_peak_ue"] for c in cases])
+    lead = np.abs([c["leading_compressive_peak_ue"] for c in cases])
+    trail = np.abs([c["trailing_compressive_peak_ue"] for c in cases])
+    return {
+        "tensile": trend_direction(t),
+        "leading_compressive": trend_direction(lead),
+        "trailing_compressive": trend_direction(trail),
+        "trailing_minus_leading": trend_direction(trail - lead),
+    }

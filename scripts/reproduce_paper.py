@@ -1,0 +1,122 @@
+"""Recompute the paper's Figs. 11-13 and check its stated trends.
+
+    python scripts/reproduce_paper.py out_dir=runs/paper
+
+Writes fig11.png, fig12.png, fig13.png and summary.json to ``out_dir``:
+{"fig11": [case, ...], "fig12": [...], "fig13": [...], "trends": {...}} (``physics.studies``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import hydra
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from physics import TireParameters  # noqa: E402
+from physics.studies import PAPER_TRENDS, STUDY_VARIABLE, case_trends, run_study  # noqa: E402
+
+TITLES = {
+    "fig11": "Fig. 11: load 3000-4600 N, 210 kPa",
+    "fig12": "Fig. 12: pressure 190-230 kPa, 3400 N",
+    "fig13": "Fig. 13: wear 0-6 mm, 210 kPa, 3800 N",
+}
+UNITS = {"load_N": "N", "pressure_kPa": "kPa", "wear_mm": "mm"}
+
+
+def study_inputs(cfg: DictConfig, name: str, slip_ratio: float) -> dict:
+    s = cfg[name]
+    return dict(load_N=s.load_N, pressure_kPa=s.pressure_kPa, wear_mm=s.wear_mm,
+                speed_kmh=cfg.speed_kmh, slip_ratio=slip_ratio, n_angles=cfg.n_angles)
+
+
+def plot_study(path: Path, name: str, result, cases, variable: str) -> None:
+    fig, (ax_full, ax_zoom) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.3]})
+    deg = np.degrees(result.phi)
+    colors = plt.cm.viridis(np.linspace(0, 0.9, len(cases)))
+    for e, case, col in zip(result.strain, cases, colors):
+        label = f"{case[variable]:g} {UNITS[variable]}"
+        ax_full.plot(deg, 1e6 * e, color=col, label=label)
+        ax_zoom.plot(deg, 1e6 * e, color=col, label=label)
+    for ax in (ax_full, ax_zoom):
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel("angle from contact centre [deg] (leading edge < 0)")
+        ax.grid(alpha=0.3)
+    ax_full.set_ylabel("liner circumferential strain [µε]")
+    ax_zoom.set_xlim(-35, 35)
+    ax_zoom.legend(fontsize=8)
+    slip = cases[0]["slip_ratio"]
+    fig.suptitle(f"{TITLES[name]}, {cases[0]['speed_kmh']:g} km/h, slip ratio {slip:+g}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(obj, f, indent=2)
+    os.replace(tmp, path)
+
+
+def reproduce(cfg: DictConfig) -> dict:
+    """Run the three studies; write the figures and summary.json; return the summary."""
+    params = TireParameters(**OmegaConf.to_container(cfg.tire, resolve=True))  # validates the overrides
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict = {}
+    for name in ("fig11", "fig12", "fig13"):
+        result, cases = run_study(params, **study_inputs(cfg, name, cfg.slip_ratio))
+        summary[name] = cases
+        tmp = out / f".{name}.tmp.png"
+        plot_study(tmp, name, result, cases, STUDY_VARIABLE[name])
+        os.replace(tmp, out / f"{name}.png")
+    trends = {}
+    for name in ("fig11", "fig12", "fig13"):
+        by_slip = {}
+        for slip in cfg.trend_slip_ratios:
+            _, cases = run_study(params, **study_inputs(cfg, name, slip))
+            by_slip[f"{slip:+g}"] = case_trends(cases)
+        trends[name] = {
+            feature: {
+                "paper": stated,
+                "model": {s: t[feature] for s, t in by_slip.items()},
+                "holds_at_slip_ratio": [float(s) for s, t in by_slip.items() if t[feature] == stated],
+            }
+            for feature, stated in PAPER_TRENDS[name].items()
+        }
+    summary["trends"] = trends
+    write_json_atomic(out / "summary.json", summary)
+    return summary
+
+
+def print_summary(summary: dict, out_dir: str) -> None:
+    for name in ("fig11", "fig12", "fig13"):
+        var = STUDY_VARIABLE[name]
+        print(f"\n{TITLES[name]}")
+        print(f"  {var:>13} tensile[ue] leading[ue] trailing[ue] contact[mm] deflection[mm]")
+        for c in summary[name]:
+            print(f"  {c[var]:13g} {c['tensile_peak_ue']:11.0f} {c['leading_compressive_peak_ue']:11.0f} "
+                  f"{c['trailing_compressive_peak_ue']:12.0f} {c['contact_length_mm']:11.1f} {c['deflection_mm']:14.2f}")
+        for feature, t in summary["trends"][name].items():
+            ok = t["holds_at_slip_ratio"]
+            print(f"  paper: {feature} {t['paper']}; model holds at slip ratio {ok if ok else 'none'}")
+    print(f"\nFigures and summary.json in {out_dir}")
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="reproduce_paper")
+def main(cfg: DictConfig) -> None:
+    summary = reproduce(cfg)
+    print_summary(summary, cfg.out_dir)
+
+
+if __name__ == "__main__":
+    main()
