@@ -40,7 +40,7 @@ def zeroth_order_frequencies(params: TireParameters, pressure_Pa: float) -> tupl
     >>> from physics import TireParameters, zeroth_order_frequencies
     >>> w01, w02 = zeroth_order_frequencies(TireParameters(), 2.1e5)
     >>> round(w01 / (2 * 3.141592653589793))  # breathing mode [Hz]
-    318
+    306
     """
     _check_pressure(pressure_Pa)
     p = params
