@@ -16,7 +16,7 @@ setup: $(STAMP)
 
 ## Main job.
 run: $(STAMP)
-	$(BIN)/python scripts/reproduce_paper.py
+	$(BIN)/python scripts/reproduce_paper.py out_dir=runs/paper
 
 ## The test suite (what CI runs).
 test: $(STAMP)
@@ -27,7 +27,7 @@ lint: $(STAMP)
 
 ## The paper's Figs. 11-13 and summary.json in runs/paper/.
 paper: $(STAMP)
-	$(BIN)/python scripts/reproduce_paper.py
+	$(BIN)/python scripts/reproduce_paper.py out_dir=runs/paper
 
 ## Throughput of simulate_batch against a per-trace loop.
 bench: $(STAMP)
