@@ -163,6 +163,15 @@ def check_parameter_values(values: dict, prefix: str = "") -> None:
     if "mu_s" in values and "mu_d" in values:
         if np.any(np.asarray(values["mu_d"]) > np.asarray(values["mu_s"])):
             raise ValueError(f"{prefix}mu_d (sliding friction) must not exceed mu_s (static)")
+    if {"unitire_n", "unitire_lambda", "unitire_skew"} <= set(values):
+        from .contact import unitire_coefficients
+
+        _, B = unitire_coefficients(values["unitire_n"], values["unitire_lambda"], values["unitire_skew"])
+        if np.any(np.abs(B) > 1):
+            raise ValueError(
+                f"{prefix}unitire_skew too large for unitire_n / unitire_lambda: the pressure "
+                "would turn negative at a contact edge (need |B| <= 1 in Eq. 22)"
+            )
     if "h" in values and "R" in values:
         if np.any(np.asarray(values["h"]) >= 0.2 * np.asarray(values["R"])):
             raise ValueError(f"{prefix}h must be below R/5 (thin-ring theory)")

@@ -49,7 +49,8 @@ def loop_trace(p: TireParameters, Fz, P, V, kappa, wear, n_angles=1024, G=2048):
             n2 = n * n
             K = E_I * n2 * (n2 - 1) ** 2 / p.R**4 + P * p.b / p.R * n2 * (n2 - 1) + p.k_v + p.k_w * n2
             s0 = P * p.b * p.R + rhoA * p.R**2 * Om**2
-            k = (E_I * n2 / p.R**4 + s0 / p.R**2) * (n2 - 1) ** 2 + P * p.b / p.R * (n2 - 1) + p.k_v + p.k_w * n2 - rhoA * Om**2 * (1 + n2)
+            k = ((E_I * n2 / p.R**4 + s0 / p.R**2) * (n2 - 1) ** 2 + P * p.b / p.R * (n2 - 1)
+                 + p.k_v + p.k_w * n2 - rhoA * Om**2 * (1 + n2))
             c = 0.0 if vertical_only else 2 * p.zeta * np.sqrt(rhoA * (1 + n2) * k)
             C.append(F / (K + 1j * n * Om * c))
         q0 = Fz / (2 * a) * unitire_shape(np.zeros(1), p.unitire_n, p.unitire_lambda, p.unitire_skew)[0]
@@ -98,7 +99,8 @@ def main() -> None:
 
     cond = random_conditions(args.loop_traces, seed=1)
     t = time.perf_counter()
-    loop = np.array([loop_trace(p, *(cond[k][i] for k in ("load_N", "pressure_Pa", "speed_mps", "slip_ratio", "wear_m")))
+    keys = ("load_N", "pressure_Pa", "speed_mps", "slip_ratio", "wear_m")
+    loop = np.array([loop_trace(p, *(cond[k][i] for k in keys))
                      for i in range(args.loop_traces)])
     loop_rate = args.loop_traces / (time.perf_counter() - t)
     vec = simulate_batch(p, **cond).strain

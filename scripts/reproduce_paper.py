@@ -105,7 +105,8 @@ def print_summary(summary: dict, out_dir: str) -> None:
         print(f"  {var:>13} tensile[ue] leading[ue] trailing[ue] contact[mm] deflection[mm]")
         for c in summary[name]:
             print(f"  {c[var]:13g} {c['tensile_peak_ue']:11.0f} {c['leading_compressive_peak_ue']:11.0f} "
-                  f"{c['trailing_compressive_peak_ue']:12.0f} {c['contact_length_mm']:11.1f} {c['deflection_mm']:14.2f}")
+                  f"{c['trailing_compressive_peak_ue']:12.0f} {c['contact_length_mm']:11.1f} "
+                  f"{c['deflection_mm']:14.2f}")
         for feature, t in summary["trends"][name].items():
             ok = t["holds_at_slip_ratio"]
             print(f"  paper: {feature} {t['paper']}; model holds at slip ratio {ok if ok else 'none'}")

@@ -100,7 +100,8 @@ def test_fixed_frame_equals_rotating_frame_modal_equations():
     n2 = n**2.0
     m = rhoA * (1 + n2)
     g = 4 * n * rhoA * Om
-    k = (p.E * I * n2 / R**4 + sigma0A / R**2) * (n2 - 1) ** 2 + (P0 * p.b / R) * (n2 - 1) + p.k_v + p.k_w * n2 - rhoA * Om**2 * (1 + n2)
+    k = ((p.E * I * n2 / R**4 + sigma0A / R**2) * (n2 - 1) ** 2 + (P0 * p.b / R) * (n2 - 1)
+         + p.k_v + p.k_w * n2 - rhoA * Om**2 * (1 + n2))
     c = 2 * p.zeta * np.sqrt(m * k)
     F = np.exp(1j * 0.3 * n) * (1 + 0.5j)  # arbitrary complex modal forces
     w = n * Om
@@ -159,3 +160,14 @@ def test_ring_response_rejects_bad_input(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         ring_response(**args)
+
+
+@pytest.mark.parametrize("kwargs, match", [(dict(phi0=np.nan), "phi0"), (dict(Q_w=np.inf), "Q_w"),
+                                           (dict(pressure_Pa=0.0), "pressure_Pa")])
+def test_point_load_response_rejects_bad_input(kwargs, match):
+    p = TireParameters()
+    args = dict(params=p, pressure_Pa=P0, omega_rad_s=30.0, phi0=0.0, Q_w=-1.0, Q_v=0.0, Q_beta=0.0,
+                phi_eval=np.zeros(3), z_m=-p.y)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        point_load_response(**args)

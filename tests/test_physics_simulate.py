@@ -179,6 +179,7 @@ def test_simulate_batch_rejects_bad_input(kwargs, match):
         ("R", -0.3, "R"), ("h", 0.0, "h"), ("E", np.nan, "E"), ("k_w", -1.0, "k_w"),
         ("zeta", -0.1, "zeta"), ("mu_d", 1.5, "mu_d"), ("n_modes", 1, "n_modes"),
         ("n_modes", 60.0, "n_modes"), ("unitire_lambda", -1.0, "unitire_lambda"),
+        ("unitire_skew", 0.28, "unitire_skew"), ("y", 0.05, "y"), ("h", 0.1, "h"),
     ],
 )
 def test_tire_parameters_validation(field, value, match):
