@@ -19,7 +19,7 @@ import lightning as L
 import torch
 from torch import nn
 
-__all__ = ["StrainCNN", "WearCNN", "TARGETS"]
+__all__ = ["StrainCNN", "WearCNN", "PackedInputs", "TARGETS"]
 
 #: Regression targets, in output order.
 TARGETS = ("tread_depth_mm", "load_N")
@@ -195,3 +195,28 @@ class WearCNN(L.LightningModule):
             return opt
         return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(opt),
                                                    "interval": "epoch"}}
+
+
+class PackedInputs(nn.Module):
+    """One-tensor view of :class:`StrainCNN` for MLflow's pytorch flavour.
+
+    Input (B, n_angles + 2): the strain trace [-], then pressure [kPa] and speed [km/h];
+    output (B, 2): tread depth [mm], load [N]. All scaling stays in the wrapped net's buffers.
+    """
+
+    def __init__(self, net: StrainCNN):
+        super().__init__()
+        self.net = net
+
+    @staticmethod
+    def pack(strain, pressure_kPa, speed_kmh):
+        """NumPy arrays (B, K), (B,), (B,) -> (B, K + 2) float32."""
+        import numpy as np
+
+        return np.concatenate([np.asarray(strain, np.float32),
+                               np.asarray(pressure_kPa, np.float32)[:, None],
+                               np.asarray(speed_kmh, np.float32)[:, None]], axis=1)
+
+    def forward(self, packed):
+        td, load = self.net(packed[:, :-2], packed[:, -2], packed[:, -1])
+        return torch.stack([td, load], dim=1)

@@ -92,7 +92,6 @@ def gbt(max_iter: int = 500, learning_rate: float = 0.1, max_leaf_nodes: int = 3
 
 def predict_with_std(estimator, X):
     """(mean (n, 2), std (n, 2) or None): the GP's predictive std, None for other models."""
-    X = np.asarray(X, dtype=float)
     if isinstance(estimator, Pipeline) and isinstance(estimator[-1], MultiOutputRegressor) \
             and isinstance(estimator[-1].estimators_[0], GaussianProcessRegressor):
         Z = estimator[:-1].transform(X)

@@ -1,0 +1,8 @@
+# The dataset written by `python scripts/generate.py out_dir=data/strain-default` (learn.data.open_dataset).
+_target_: learn.datamodule.WearDataModule
+path: ${paths.data_dir}/strain-default
+batch_size: 128
+num_workers: 0          # 0 on the 2-core machines; raise on bigger hosts (workers re-open the memmap)
+max_train_traces: null  # cap for quick runs (seeded subsample)
+norm_traces: 8192       # training traces used for the CNN's normalisation constants
+seed: ${seed}

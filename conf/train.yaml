@@ -1,0 +1,32 @@
+# Train one model and evaluate it on the held-out wear levels: `python scripts/train.py model=cnn`.
+# Sweeps: `python scripts/train.py -m model=cnn,ridge,gpr,svr,gbt`.
+defaults:
+  - _self_
+  - paths: default
+  - data: default
+  - split: wear_levels
+  - model: cnn
+  - callbacks: default
+  - trainer: default
+  - logger: mlflow
+  - experiment: null
+
+task_name: train
+seed: 0
+# 2-core project machines: one intra-op thread per core; null leaves torch's default.
+torch_threads: 2
+# The metric a sweeper minimises: a VALIDATION metric (training levels), never a held-out one.
+optimized_metric: val/tread_depth_rmse_mm
+
+evaluate:
+  slip_bins: [-1.0, -0.05, -0.02, -0.005, 0.005, 0.02, 0.05, 1.0]
+  load_bins_N: [0.0, 3000.0, 4000.0, 5000.0, 6000.0, 1.0e9]
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}_${model.name}
+  sweep:
+    dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${model.name}
+  job:
+    chdir: false
