@@ -1,0 +1,34 @@
+# Sampling plan (docs/dataset.md gives the reasoning). Every range is {min, max}, drawn uniformly
+# from one scrambled Sobol' sequence over the dataset; min == max fixes a value.
+design: sobol            # sobol | random
+
+# Discrete wear levels [mm]: min..max every step (the paper's 0-6 mm in 0.5 mm), or an explicit
+# list in `values`. Discrete so that whole levels can be held out. Must stay below tire.l_m.
+wear_levels_mm:
+  min: 0.0
+  max: 6.0
+  step: 0.5
+  values: null
+
+load_N: {min: 2000.0, max: 7000.0}        # light car corner to a loaded one (paper: 3800 N)
+pressure_kPa: {min: 180.0, max: 300.0}    # under-inflated to high; placard ~230 kPa
+speed_kmh: {min: 20.0, max: 120.0}        # urban to motorway
+
+# Slip ratio kappa (SAE: > 0 driving, < 0 braking). A trace picks a regime by weight, then kappa
+# uniformly in [min, max]. In this tyre C = 2 k_x a^2 ~ 20 F_z: |kappa| = 0.003 is |Fx/Fz| ~ 0.05
+# (cruising), 0.04 ~ 0.5 g (hard acceleration), -0.08 ~ 0.7 g with partial sliding (hard braking).
+# Near-zero slip carries little wear information in this model, hence most traces are not cruising.
+slip_ratio:
+  cruising: {weight: 0.3, min: -0.003, max: 0.003}
+  accelerating: {weight: 0.35, min: 0.003, max: 0.04}
+  braking: {weight: 0.35, min: -0.08, max: -0.003}
+
+mu_s: {min: 0.7, max: 1.1}                # wet to dry asphalt, static friction
+mu_d_over_mu_s: {min: 0.7, max: 0.9}      # sliding / static friction ratio
+unitire_n: {min: 1.5, max: 3.0}           # footprint pressure: rounder .. flatter
+unitire_lambda: {min: 0.0, max: 0.3}      # concave-convex factor
+unitire_skew: {min: 0.0, max: 0.1}        # forward shift of the centre of pressure; keep |B| <= 1
+zeta: {min: 0.03, max: 0.06}              # modal damping ratio
+
+# Tyre-to-tyre variation: each stiffness is the tyre's value times U[1 - p/100, 1 + p/100] [%].
+stiffness_variation_pct: {k_w: 5.0, k_v: 5.0, E: 5.0, k_x: 10.0}

@@ -1,0 +1,24 @@
+# The paper's 205/55R16 tyre: Table 1 of Wang et al. (Sensors 2025, 25, 2490) plus the documented
+# defaults of physics.TireParameters for what the paper does not give. SI units, named in the keys.
+name: paper_205_55r16
+R_m: 0.3023            # ring neutral-line radius
+h_m: 0.006             # ring (belt) thickness
+b_m: 0.189             # ring width
+l_m: 0.01076           # new tread thickness; every wear level must stay below it
+y_m: 0.00315           # neutral line to inner liner (gauge position)
+E_Pa: 6.0e8            # homogenised ring modulus (not in the paper)
+rho_kg_m3: 2030.0      # ring density (not in the paper)
+k_w_N_m2: 9.5e5        # radial foundation stiffness per unit length
+k_v_N_m2: 2.1e5        # tangential foundation stiffness per unit length
+zeta: 0.04             # modal damping ratio [-] (sampling.zeta overrides it per trace)
+k_x_N_m2: 9.0e6        # tread longitudinal stiffness per unit length per unit slip
+mu_s: 1.0              # static friction [-] (sampling.mu_s overrides it per trace)
+mu_d: 0.8              # sliding friction [-]
+unitire_n: 2.0         # Unitire uniformity factor [-]
+unitire_lambda: 0.0    # Unitire concave-convex factor [-]
+unitire_skew: 0.05     # Unitire skew Delta/a [-]
+E_tread_Pa: 5.0e6      # tread compression modulus
+q_ra1: 0.9             # contact-length coefficients [-]
+q_ra2: 0.4
+I_r_kg_m2: 0.6         # rim + hub inertia
+n_modes: 60            # ring modes in the modal sum (Sec. 4.1)

@@ -1,0 +1,27 @@
+"""Generate a sharded, resumable strain-trace dataset (docs/dataset.md).
+
+    python scripts/generate.py                                  # default dataset, all cores
+    python scripts/generate.py n_traces=100000 out_dir=data/x   # any key of conf/generate.yaml
+    python scripts/generate.py verify=data/strain-default       # checksums; exit 1 if corrupted
+    python scripts/generate.py -m hydra/launcher=slurm shard='range(0,13)' ...  # cluster jobs
+
+Re-running a command skips complete shards and finishes an interrupted run.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from learn.data import CONF_DIR
+from learn.generation import run
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="generate", version_base="1.3")
+def main(cfg: DictConfig) -> float | None:
+    """Compose, validate, generate; return the throughput [traces/s] (None if nothing made)."""
+    return run(cfg).get("traces_per_s")
+
+
+if __name__ == "__main__":
+    main()
