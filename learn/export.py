@@ -39,7 +39,7 @@ from .cnn import TARGETS, StrainCNN
 __all__ = ["INPUT_NAMES", "STD_NAMES", "INPUT_UNITS", "PhysicalOutputs", "output_names",
            "export_cnn_onnx", "export_cnn_pt2", "quantize_onnx", "onnx_parity", "pt2_parity",
            "export_feature_model", "cnn_card", "write_card", "card_path", "register_model",
-           "package_version", "angle_grid"]
+           "package_version", "angle_grid", "resolve_run", "training_summary", "export_run"]
 
 #: Graph input names, in positional order.
 INPUT_NAMES = ("strain", "pressure_kPa", "speed_kmh")
@@ -109,6 +109,9 @@ def export_cnn_onnx(net: StrainCNN, path, opset: int = ONNX_OPSET) -> Path:
     """Write the net as a single-file ONNX model (dynamic batch, scaling in the graph)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    import logging
+
+    logging.getLogger("onnx_ir").setLevel(logging.WARNING)
     model = PhysicalOutputs(net.cpu().eval()).eval()
     program = torch.onnx.export(model, _example(net), dynamo=True, input_names=list(INPUT_NAMES),
                                 output_names=list(output_names(net)),
@@ -135,10 +138,18 @@ def quantize_onnx(src, dst) -> Path:
     """Dynamic int8 quantisation of the weights of the MatMul / Gemm layers (onnxruntime)."""
     from onnxruntime.quantization import QuantType, quantize_dynamic
 
+    import logging
+
     dst = Path(dst)
     tmp = dst.with_name(f".{dst.stem}.tmp.onnx")
-    quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8,
-                     op_types_to_quantize=["MatMul", "Gemm"])
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(logging.ERROR)  # the quantiser logs per-tensor chatter on the root logger
+    try:
+        quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8,
+                         op_types_to_quantize=["MatMul", "Gemm"])
+    finally:
+        root.setLevel(level)
     os.replace(tmp, dst)
     return dst
 
@@ -154,10 +165,8 @@ def _eager(net: StrainCNN, strain, pressure_kPa, speed_kmh) -> dict:
 
 def _max_diffs(ref: dict, got: dict, n: int) -> dict:
     out = {"n_traces": int(n)}
-    for name, r in ref.items():
-        unit = OUTPUT_UNITS[name].replace("-", "")
-        key = f"max_abs_diff_{name.rsplit('_', 1)[0]}_{unit}"
-        out[key] = float(np.max(np.abs(np.asarray(got[name], np.float64) - r)))
+    for name, r in ref.items():  # names carry their units: max_abs_diff_load_N [N]
+        out[f"max_abs_diff_{name}"] = float(np.max(np.abs(np.asarray(got[name], np.float64) - r)))
     return out
 
 
@@ -347,3 +356,204 @@ def register_model(onnx_path, card: dict, *, name: str, tracking_uri: str,
         version = info.registered_model_version
     return {"name": name, "version": int(version), "model_uri": f"models:/{name}/{version}",
             "run_id": run.info.run_id, "tracking_uri": uri}
+
+
+# --------------------------------------------------------------------------- run-dir export
+
+def resolve_run(run_dir) -> dict:
+    """Models of a run directory: ``{"models": {name: model path}, "train_dirs": {name: dir},
+    "dataset": path or None}``.
+
+    ``run_dir`` is either the main job's ``runs/latest`` (with ``runs.json`` from
+    ``scripts/evaluate.py latest_dir=...``) or one training run (``model/cnn.pt`` or
+    ``model/<name>.skops`` + ``model/features.json``, and ``metrics.json``).
+    """
+    d = Path(run_dir)
+    if (d / "runs.json").is_file():
+        runs = json.loads((d / "runs.json").read_text())
+        return {"models": dict(runs.get("models", {})), "train_dirs": dict(runs.get("train_dirs", {})),
+                "dataset": runs.get("dataset")}
+    meta = json.loads((d / "metrics.json").read_text()) if (d / "metrics.json").is_file() else {}
+    if (d / "model" / "cnn.pt").is_file():
+        name = meta.get("name", "cnn")
+        return {"models": {name: str(d / "model" / "cnn.pt")}, "train_dirs": {name: str(d)},
+                "dataset": meta.get("dataset")}
+    if (d / "model" / "features.json").is_file():
+        fmeta = json.loads((d / "model" / "features.json").read_text())
+        name = fmeta["name"]
+        return {"models": {name: str(d / "model" / f"{name}.skops")}, "train_dirs": {name: str(d)},
+                "dataset": meta.get("dataset")}
+    raise FileNotFoundError(
+        f"run_dir={str(d)!r} has neither runs.json (the main job's runs/latest) nor model/cnn.pt "
+        "or model/features.json (a training run); run `make run` or scripts/train.py first")
+
+
+def training_summary(labels, train_levels_mm, heldout_levels_mm, strain_peaks) -> dict:
+    """Ranges of the known inputs and targets over the training traces (card ``training``).
+
+    ``strain_peaks`` are per-trace max |strain| [-] of (a sample of) the training traces; their
+    range is widened by 10 % of its span on each side (a sample understates the extremes).
+    """
+    from .splits import wear_levels_mm
+
+    levels = wear_levels_mm(labels["wear_mm"].to_numpy())
+    train = labels[np.isin(levels, np.round(np.asarray(train_levels_mm, float), 3))]
+    if len(train) == 0:
+        raise ValueError("no dataset trace carries a training wear level; wrong dataset?")
+    ranges = {}
+    for col in ("pressure_kPa", "speed_kmh", "load_N", "slip_ratio", "tread_depth_mm", "wear_mm"):
+        if col in train:
+            ranges[col] = [float(train[col].min()), float(train[col].max())]
+    lo, hi = float(np.min(strain_peaks)), float(np.max(strain_peaks))
+    pad = 0.1 * (hi - lo)
+    ranges["strain_peak_abs"] = [max(lo - pad, 0.0), hi + pad]
+    depth = sorted({round(float(x), 3) for x in train["tread_depth_mm"]}) if "tread_depth_mm" in train else None
+    return {"ranges": ranges, "wear_levels_mm": [float(x) for x in train_levels_mm],
+            "tread_depth_levels_mm": depth,
+            "heldout_levels_mm": {k: [float(x) for x in v] for k, v in heldout_levels_mm.items()},
+            "n_train_traces": int(len(train))}
+
+
+def _heldout_scalars(metrics: dict) -> dict:
+    keep = {}
+    for set_name, m in metrics.items():
+        keep[set_name] = {k: v for k, v in m.items() if isinstance(v, (int, float))}
+    return keep
+
+
+def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int = 256,
+               n_sample: int = 8, quantize: bool = True, seed: int = 0, tolerance=None,
+               log=print) -> dict:
+    """Export the run's CNN (ONNX, .pt2, optional int8 ONNX) and feature models into ``out_dir``.
+
+    Writes ``cnn.onnx``, ``cnn.pt2``, ``cnn.card.json`` (and ``cnn.int8.onnx``), a
+    ``heldout_sample.npz`` of ``n_sample`` held-out traces (input of ``scripts/predict.py``,
+    with the truth as extra arrays), ``<name>.skops`` / ``<name>.card.json`` per feature model,
+    and registers the ONNX file in MLflow when ``registry`` (``{"name", "tracking_uri"}``) is
+    given. Parity is measured on ``n_parity`` held-out traces; with ``tolerance``
+    (``{"tread_depth_mm": .., "load_N": ..}``) a larger ONNX or .pt2 difference raises
+    RuntimeError before the card is written or anything is registered (the int8 file is only
+    reported). Returns a summary dict.
+    """
+    from .data import open_dataset
+    from .evaluation import load_cnn, load_feature_model
+    from .splits import wear_levels_mm
+
+    for key, v in (("n_parity", n_parity), ("n_sample", n_sample)):
+        if int(v) != v or v < 1:
+            raise ValueError(f"{key} must be an integer >= 1, got {v!r}")
+    run = resolve_run(run_dir)
+    out_dir = Path(out_dir)
+    cnns = {n: p for n, p in run["models"].items() if str(p).endswith(".pt")}
+    feats = {n: p for n, p in run["models"].items() if str(p).endswith(".skops")}
+    if cnn_name is not None and cnn_name not in cnns:
+        raise ValueError(f"cnn_name={cnn_name!r} is not a CNN of {run_dir}; CNNs: {sorted(cnns)}")
+    if cnn_name is None and cnns:
+        cnn_name = "cnn" if "cnn" in cnns else sorted(cnns)[0]
+    if not run.get("dataset"):
+        raise ValueError(f"{run_dir}: the run does not name its dataset; cannot find held-out traces")
+    ds = open_dataset(run["dataset"])
+    labels = ds.labels
+    rng = np.random.default_rng(seed)
+    summary = {"out_dir": str(out_dir), "models": {}}
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def split_of(name):
+        meta = json.loads((Path(run["train_dirs"][name]) / "metrics.json").read_text())
+        levels = wear_levels_mm(labels["wear_mm"].to_numpy())
+        held = sorted({float(x) for v in meta["heldout"].values() for x in v})
+        train_rows = np.nonzero(np.isin(levels, np.round(meta["train_levels_mm"], 3)))[0]
+        held_rows = np.nonzero(np.isin(levels, np.round(held, 3)))[0]
+        if len(held_rows) == 0:
+            raise ValueError(f"{run['dataset']} has no trace of the held-out levels {held} mm")
+        sub = np.sort(rng.choice(train_rows, min(2048, len(train_rows)), replace=False))
+        peaks = np.abs(np.asarray(ds.strain[sub], np.float64)).max(axis=1)
+        training = training_summary(labels, meta["train_levels_mm"], meta["heldout"], peaks)
+        rows = np.sort(rng.choice(held_rows, min(n_parity, len(held_rows)), replace=False))
+        return meta, training, rows
+
+    def arrays(rows):
+        lab = labels.iloc[rows]
+        return (np.asarray(ds.strain[rows], np.float32), lab["pressure_kPa"].to_numpy(np.float32),
+                lab["speed_kmh"].to_numpy(np.float32))
+
+    if cnn_name is not None:
+        meta, training, rows = split_of(cnn_name)
+        net = load_cnn(cnns[cnn_name])
+        x = arrays(rows)
+        files = {"onnx": out_dir / "cnn.onnx", "pt2": out_dir / "cnn.pt2"}
+        export_cnn_onnx(net, files["onnx"])
+        export_cnn_pt2(net, files["pt2"])
+        if quantize:
+            files["onnx_int8"] = quantize_onnx(files["onnx"], out_dir / "cnn.int8.onnx")
+        parity = {kind: (onnx_parity if kind != "pt2" else pt2_parity)(net, p, *x)
+                  for kind, p in files.items()}
+        for kind, par in parity.items():
+            log(f"parity {files[kind].name} vs eager on {par['n_traces']} held-out traces: "
+                + ", ".join(f"{k[len('max_abs_diff_'):]} {v:.3g}" for k, v in par.items()
+                            if k.startswith("max_abs")))
+        if tolerance:
+            for kind in ("onnx", "pt2"):
+                for target in TARGETS:
+                    d = parity[kind][f"max_abs_diff_{target}"]
+                    if d > float(tolerance[target]):
+                        raise RuntimeError(f"{files[kind].name} differs from eager PyTorch by {d:g} "
+                                           f"in {target} > tolerance.{target}={tolerance[target]}")
+        card = cnn_card(net, {k: (p, parity[k]) for k, p in files.items()}, model_name=cnn_name,
+                        training=training, heldout_metrics=_heldout_scalars(meta.get("metrics", {})),
+                        mlflow_run_id=meta.get("mlflow_run_id"),
+                        source={"checkpoint": str(Path(cnns[cnn_name]).resolve()),
+                                "train_dir": str(Path(run["train_dirs"][cnn_name]).resolve()),
+                                "dataset": str(Path(run["dataset"]).resolve())})
+        write_card(card_path(files["onnx"]), card)
+        srows = rows[:n_sample]
+        lab = labels.iloc[srows]
+        sample = out_dir / "heldout_sample.npz"
+        with open(_tmp(sample), "wb") as fh:
+            np.savez(fh, strain=np.asarray(ds.strain[srows], np.float32),
+                     pressure_kPa=lab["pressure_kPa"].to_numpy(np.float32),
+                     speed_kmh=lab["speed_kmh"].to_numpy(np.float32),
+                     tread_depth_mm=lab["tread_depth_mm"].to_numpy(np.float32),
+                     load_N=lab["load_N"].to_numpy(np.float32),
+                     wear_mm=lab["wear_mm"].to_numpy(np.float32), trace_index=srows)
+        os.replace(_tmp(sample), sample)
+        if registry:
+            reg = register_model(files["onnx"], card, name=registry["name"],
+                                 tracking_uri=registry["tracking_uri"],
+                                 example={"strain": x[0][:2], "pressure_kPa": x[1][:2],
+                                          "speed_kmh": x[2][:2]})
+            card["registry"] = reg
+            write_card(card_path(files["onnx"]), card)
+            log(f"registered {reg['model_uri']} in {reg['tracking_uri']}")
+        summary["models"]["cnn"] = {"files": {k: str(p) for k, p in files.items()},
+                                    "parity": parity, "card": str(card_path(files["onnx"])),
+                                    "sample": str(sample), "registry": card.get("registry")}
+    for name, path in sorted(feats.items()):
+        meta, training, rows = split_of(name)
+        fmeta = json.loads((Path(path).parent / "features.json").read_text())
+        est = load_feature_model(path)
+        res = export_feature_model(est, out_dir, name, len(fmeta["columns"]))
+        fcard = {"model": name, "format": "treadwear-model-card/1", "family": "features",
+                 "files": {"skops": _file_entry(res["skops"])},
+                 "n_angles": int(ds.strain.shape[1]), "angle_grid": angle_grid(ds.strain.shape[1]),
+                 "smooth_samples": int(fmeta["smooth_samples"]), "columns": fmeta["columns"],
+                 "features": "learn.features.strain_features(strain, phi, smooth_samples) + "
+                             "pressure_kPa, speed_kmh",
+                 "inputs": [{"name": n, "unit": INPUT_UNITS[n]} for n in INPUT_NAMES],
+                 "outputs": [{"name": n, "unit": OUTPUT_UNITS[n]} for n in TARGETS],
+                 "training_ranges": training["ranges"],
+                 "wear_levels_mm_train": training["wear_levels_mm"],
+                 "heldout_levels_mm": training["heldout_levels_mm"],
+                 "heldout_metrics": _heldout_scalars(meta.get("metrics", {})),
+                 "package_version": package_version(), "mlflow_run_id": meta.get("mlflow_run_id"),
+                 "onnx_error": res["onnx_error"]}
+        if res["onnx"] is not None:
+            fcard["files"]["onnx_features"] = _file_entry(res["onnx"])
+        write_card(out_dir / f"{name}.card.json", fcard)
+        log(f"feature model {name}: {res['skops'].name}"
+            + (f", {res['onnx'].name}" if res["onnx"] else f" (no ONNX: {res['onnx_error'][:80]})"))
+        summary["models"][name] = {"files": {k: str(v) for k, v in res.items()
+                                             if k != "onnx_error" and v is not None}}
+    if not summary["models"]:
+        raise ValueError(f"{run_dir}: no CNN (.pt) or feature model (.skops) to export")
+    return summary

@@ -1,0 +1,22 @@
+# Predict tread depth [mm] and load [N] from strain traces with an exported model:
+#   python scripts/predict.py model=runs/latest/export/cnn.onnx input=traces.npz output=pred.csv
+# model: .onnx or .pt2 (CNN from scripts/export.py), .skops (feature model with its card).
+model: ???
+# .npz with strain [N, K] (dimensionless), pressure_kPa [N], speed_kmh [N] (optional phi_rad
+# [K]); or .csv / .parquet with columns pressure_kPa, speed_kmh, strain_0..strain_{K-1}.
+input: ???
+# CSV, one row per trace.
+output: ???
+# Traces with fewer angles than this are refused instead of resampled to the model's grid.
+min_angles: 256
+
+defaults:
+  - _self_
+  - override hydra/job_logging: stdout
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

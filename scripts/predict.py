@@ -1,0 +1,81 @@
+"""Predict tread depth [mm] and load [N] from strain traces (conf/predict.yaml, learn/predict.py).
+
+    python scripts/predict.py model=runs/latest/export/cnn.onnx \
+        input=runs/latest/export/heldout_sample.npz output=runs/latest/export/predictions.csv
+
+``input``: .npz with ``strain`` [N, K] (dimensionless), ``pressure_kPa`` [N], ``speed_kmh``
+[N] (optional ``phi_rad`` [K]), or a .csv / .parquet table (``strain_0`` .. columns).
+``output``: CSV, one row per trace: tread_depth_mm, load_N (and tread_depth_std_mm,
+load_std_N where the model gives them), the inputs and ``out_of_training_range``.
+Bad input exits with status 2 and one ``error:`` line; inputs outside the training ranges
+print ``warning:`` lines (the predictions are still written).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from learn.data import CONF_DIR
+
+
+def run(cfg: DictConfig) -> int:
+    from learn.predict import (MODEL_SUFFIXES, OutOfRangeWarning, PredictInputError, load_model,
+                               predict_frame, read_inputs, validate_inputs)
+
+    try:
+        model_path, out = Path(cfg.model), Path(cfg.output)
+        if not model_path.is_file() or model_path.suffix not in MODEL_SUFFIXES:
+            raise PredictInputError(f"model={str(model_path)!r} must be an existing "
+                                    f"{'/'.join(MODEL_SUFFIXES)} file")
+        if out.suffix != ".csv":
+            raise PredictInputError(f"output={str(out)!r} must end in .csv")
+        if not out.resolve().parent.is_dir():
+            raise PredictInputError(f"output={str(out)!r}: directory {str(out.parent)!r} "
+                                    "does not exist")
+        if not isinstance(cfg.min_angles, int) or cfg.min_angles < 16:
+            raise PredictInputError(f"min_angles must be an integer >= 16, got {cfg.min_angles!r}")
+        inputs = validate_inputs(read_inputs(cfg.input), source=f"input={cfg.input!r}")
+        model = load_model(model_path)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", OutOfRangeWarning)
+            frame = predict_frame(model, inputs, min_angles=cfg.min_angles)
+    except PredictInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    tmp = out.with_name(f".{out.name}.tmp")
+    frame.to_csv(tmp, index=False, float_format="%.6g")
+    os.replace(tmp, out)
+    units = {"tread_depth_mm": "mm", "load_N": "N"}
+    print(f"{len(frame)} trace(s) -> {out} ({model.kind} model, "
+          f"{'with' if 'tread_depth_std_mm' in frame else 'without'} uncertainty)")
+    for _, row in frame.head(10).iterrows():
+        std = ""
+        if "tread_depth_std_mm" in frame and row["tread_depth_std_mm"] == row["tread_depth_std_mm"]:
+            std = f" (+- {row['tread_depth_std_mm']:.2f} mm, +- {row['load_std_N']:.0f} N)"
+        print(f"  trace {int(row['trace'])}: tread depth {row['tread_depth_mm']:.2f} "
+              f"{units['tread_depth_mm']}, load {row['load_N']:.0f} {units['load_N']}{std}")
+    return 0
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="predict")
+def main(cfg: DictConfig) -> None:
+    missing = [k for k in ("model", "input", "output") if cfg._get_node(k)._is_missing()]
+    if missing:
+        print(f"error: {', '.join(missing)} required: python scripts/predict.py model=PATH "
+              "input=PATH output=PATH.csv", file=sys.stderr)
+        raise SystemExit(2)
+    code = run(cfg)
+    if code:
+        raise SystemExit(code)
+
+
+if __name__ == "__main__":
+    main()
