@@ -200,14 +200,10 @@ def make_tiny_dataset(path, n_traces: int = 96, seed: int = 0, n_angles: int = 2
 
     MLflow and progress bars are off. Uses Hydra's compose API; call it outside a Hydra app.
     """
-    from hydra import compose, initialize_config_dir
-
-    from .generation import run
+    from .generation import compose_config, run
 
     args = [f"out_dir={Path(path)}", f"n_traces={n_traces}", f"seed={seed}",
             f"storage.n_angles={n_angles}", f"storage.shard_size={shard_size}",
             f"workers={workers}", "progress=false", "mlflow.enabled=false", *overrides]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="generate", overrides=args)
-    run(cfg)
+    run(compose_config(args))
     return open_dataset(path)

@@ -51,7 +51,7 @@ from .storage import (
     write_json,
 )
 
-__all__ = ["TIRE_KEYS", "Job", "tire_from_config", "build_job", "generate_shard", "run"]
+__all__ = ["TIRE_KEYS", "Job", "compose_config", "tire_from_config", "build_job", "generate_shard", "run"]
 
 #: Tyre config keys (units in the name) -> :class:`physics.TireParameters` fields (SI).
 TIRE_KEYS = {
@@ -102,6 +102,19 @@ class Job:
         """(first trace, number of traces) of shard ``index``."""
         start = index * self.shard_size
         return start, min(self.shard_size, self.n_traces - start)
+
+
+def compose_config(overrides=()):
+    """The composed ``conf/generate.yaml`` with Hydra overrides (for tests, benchmarks, tools).
+
+    Uses Hydra's compose API, so call it outside a running Hydra app.
+    """
+    from hydra import compose, initialize_config_dir
+
+    from .data import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="generate", overrides=list(overrides))
 
 
 def tire_from_config(cfg, where: str = "tire") -> TireParameters:

@@ -9,6 +9,8 @@ dataset (same name and digest), so MLflow links it back to the generation run.
 
 from __future__ import annotations
 
+import contextlib
+import warnings
 from pathlib import Path
 
 __all__ = ["mlflow_dataset", "log_generation", "DEFAULT_TRACKING_URI"]
@@ -27,8 +29,17 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
     frame = labels.copy()
     if "regime" in frame:
         frame["regime"] = frame["regime"].astype(str)
-    return mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
-                                   name=manifest["name"], digest=manifest["dataset_sha256"][:32])
+    with _quiet():
+        return mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
+                                       name=manifest["name"], digest=manifest["dataset_sha256"][:32])
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Hide MLflow's "source can be interpreted in multiple ways" and integer-schema hints."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=UserWarning, module=r"mlflow\..*")
+        yield
 
 
 def _flatten(d, prefix=""):
@@ -76,7 +87,8 @@ def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacar
         mlflow.set_tags({"dataset.path": str(out.resolve()), "dataset.sha256": manifest["dataset_sha256"],
                          "dataset.plan_hash": job.plan_hash,
                          "git_commit": str(manifest["generator"].get("git_commit"))})
-        mlflow.log_input(mlflow_dataset(out, labels, manifest), context="generation")
+        with _quiet():
+            mlflow.log_input(mlflow_dataset(out, labels, manifest), context="generation")
         mlflow.log_artifact(str(figure), artifact_path="figures")
         mlflow.log_artifact(str(datacard))
         manifest["mlflow"] = {"tracking_uri": uri, "experiment_id": experiment_id,
