@@ -1,0 +1,56 @@
+"""End-to-end throughput of dataset generation (physics, sensor noise, writing, finalising).
+
+    python scripts/bench_generate.py                      # 100,000 traces, all cores
+    python scripts/bench_generate.py --n-traces 20000 --workers 1 sensor=sampled_10kHz
+
+Runs the real pipeline (``learn.generation.run`` on ``conf/generate.yaml``, MLflow off) into a
+temporary directory and prints traces/s for the shard phase and end to end (with the combined
+labels, data card, figure and manifest). Extra arguments are Hydra overrides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from learn.generation import compose_config, run
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-traces", type=int, default=100_000)
+    parser.add_argument("--workers", type=int, default=0, help="0 = all cores")
+    parser.add_argument("--n-angles", type=int, default=1024)
+    parser.add_argument("--out", type=Path, default=None, help="keep the dataset here")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/generate.yaml")
+    args = parser.parse_args()
+    tmp = None
+    out = args.out
+    if out is None:
+        tmp = tempfile.mkdtemp(prefix="bench_generate_")
+        out = Path(tmp) / "data"
+    cfg = compose_config([f"out_dir={out}", f"n_traces={args.n_traces}", f"workers={args.workers}",
+                          f"storage.n_angles={args.n_angles}", "mlflow.enabled=false",
+                          "progress=false", *args.overrides])
+    try:
+        t0 = time.perf_counter()
+        summary = run(cfg)
+        total = time.perf_counter() - t0
+        size = sum(f.stat().st_size for f in Path(out).iterdir() if f.is_file())
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(f"machine: {cores} core(s) available; load average {os.getloadavg()[0]:.2f}")
+    print(f"traces: {summary['generated']} x {args.n_angles} angles, {size / 1e6:.0f} MB on disk")
+    print(f"shards:     {summary['seconds']:.2f} s  {summary['traces_per_s']:,.0f} traces/s")
+    print(f"end to end: {total:.2f} s  {summary['generated'] / total:,.0f} traces/s "
+          "(validation, shards, labels, data card, manifest)")
+
+
+if __name__ == "__main__":
+    main()
