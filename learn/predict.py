@@ -42,6 +42,7 @@ MAX_ABS_STRAIN = 0.1
 #: Fewest angles per revolution that are resampled to the model's grid.
 DEFAULT_MIN_ANGLES = 256
 KNOWN = ("pressure_kPa", "speed_kmh")
+TARGETS = ("tread_depth_mm", "load_N")  # = learn.cnn.TARGETS (kept torch-free here)
 
 
 class PredictInputError(ValueError):
@@ -53,9 +54,7 @@ class OutOfRangeWarning(UserWarning):
 
 
 def _card_for(path: Path) -> dict | None:
-    from .export import card_path
-
-    p = card_path(path)
+    p = path.with_name(path.name.split(".")[0] + ".card.json")  # = learn.export.card_path
     return json.loads(p.read_text()) if p.is_file() else None
 
 
@@ -347,7 +346,9 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
     pred = model.predict(strain, inputs["pressure_kPa"], inputs["speed_kmh"])
     frame = pd.DataFrame({"trace": np.arange(len(strain))})
     for name in model.output_names:
-        frame[name] = np.asarray(pred[name], np.float64)
+        values = np.asarray(pred[name], np.float64)
+        if name in TARGETS or not np.all(np.isnan(values)):  # no std column without a std
+            frame[name] = values
     frame["pressure_kPa"] = inputs["pressure_kPa"]
     frame["speed_kmh"] = inputs["speed_kmh"]
     frame["n_angles_in"] = inputs["strain"].shape[1]

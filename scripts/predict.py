@@ -19,9 +19,14 @@ import warnings
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
 
 from learn.data import CONF_DIR
+
+# conf/ has a `model` config group (training), which would swallow `model=PATH`; so the app
+# takes conf/predict.yaml through the ConfigStore, outside conf/'s search path.
+ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / "predict.yaml"))
 
 
 def run(cfg: DictConfig) -> int:
@@ -65,7 +70,7 @@ def run(cfg: DictConfig) -> int:
     return 0
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="predict")
+@hydra.main(version_base="1.3", config_path=None, config_name="predict_app")
 def main(cfg: DictConfig) -> None:
     missing = [k for k in ("model", "input", "output") if cfg._get_node(k)._is_missing()]
     if missing:
