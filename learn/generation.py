@@ -66,6 +66,9 @@ _TOP_KEYS = {"out_dir", "n_traces", "seed", "tire", "sampling", "sensor", "stora
 _OPTIONAL_TOP = {"workers", "shard", "verify", "progress", "mlflow"}
 _DATA_KEYS = ("tire", "sampling", "sensor", "storage", "n_traces", "seed")
 #: Physics outputs stored as label columns (name -> (result attribute, scale)).
+#: Bumped whenever the same config would give other bytes; part of the plan hash, so that a
+#: dataset is never resumed or reported complete by code that computes it differently.
+ALGORITHM_VERSION = 2
 BLOCK = 1024  # traces per computation block inside a shard (fixed: part of the data's definition)
 PHYSICS_LABELS = {
     "contact_half_length_mm": ("contact_half_length_m", 1e3),
@@ -184,7 +187,7 @@ def build_job(cfg) -> tuple[Job, dict]:
         plan.ranges["speed_kmh"][0] / 3.6 / (2 * np.pi * r0), tire.n_modes)
     workers = cfg.get("workers")
     workers = 0 if workers is None else integer(workers, "workers", 0, 4096)
-    data_config = {k: cfg[k] for k in _DATA_KEYS}
+    data_config = {"algorithm_version": ALGORITHM_VERSION, **{k: cfg[k] for k in _DATA_KEYS}}
     plan_hash = hashlib.sha256(json.dumps(data_config, sort_keys=True).encode()).hexdigest()
     job = Job(Path(cfg["out_dir"]), tire, plan, sensor, n_traces, seed, shard_size, n_angles,
               load_grid, storage["store_clean"], plan_hash, data_config)
