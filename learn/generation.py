@@ -110,12 +110,16 @@ class Job:
 def compose_config(overrides=()):
     """The composed ``conf/generate.yaml`` with Hydra overrides (for tests, benchmarks, tools).
 
-    Uses Hydra's compose API, so call it outside a running Hydra app.
+    Uses Hydra's compose API. Inside an already initialised Hydra (a test's ``initialize`` on
+    this project's ``conf/``), that search path is used as it is.
     """
     from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
 
     from .data import CONF_DIR
 
+    if GlobalHydra.instance().is_initialized():
+        return compose(config_name="generate", overrides=list(overrides))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return compose(config_name="generate", overrides=list(overrides))
 

@@ -46,6 +46,22 @@ def test_bad_config_names_key(tmp_path, override, key):
     assert not (tmp_path / "d").exists(), "no work (not even the directory) before validation"
 
 
+def test_unknown_override_is_refused_by_hydra():
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match=r"sampling\.camber_deg"):
+        compose_config(["sampling.camber_deg=1"])
+
+
+def test_compose_inside_an_initialised_hydra():
+    from hydra import initialize_config_dir
+
+    from learn.data import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        assert compose_config(["n_traces=5"]).n_traces == 5
+
+
 def test_defaults_are_valid_and_documented_sizes():
     job, options = build_job(compose_config())
     assert job.n_traces == 49152 and job.shard_size == 8192 and job.n_shards == 6
