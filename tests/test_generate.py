@@ -18,7 +18,7 @@ from learn.storage import sha256_file, verify_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = str(ROOT / "scripts/generate.py")
-# 12 shards of 64 traces; 1024 angles so that a subprocess run lasts long enough to be killed.
+# 12 shards of 64 traces of 512 angles.
 SMALL = ["n_traces=720", "storage.shard_size=64", "storage.n_angles=512", "seed=7",
          "progress=false", "mlflow.enabled=false"]
 
@@ -56,10 +56,13 @@ def test_other_seed_gives_other_data(reference, tmp_path):
     assert not np.array_equal(a, b)
 
 
-def test_killed_run_then_rerun_equals_uninterrupted(reference, tmp_path):
+def test_killed_run_then_rerun_equals_uninterrupted(tmp_path):
+    kill = [*SMALL, "n_traces=2560"]  # 40 shards: a wide window to kill the run mid-way
+    reference = tmp_path / "ref"
+    run(compose_config([f"out_dir={reference}", "workers=1", *kill]))
     out = tmp_path / "d"
     proc = subprocess.Popen(
-        [sys.executable, SCRIPT, f"out_dir={out}", "workers=1", *SMALL,
+        [sys.executable, SCRIPT, f"out_dir={out}", "workers=1", *kill,
          f"hydra.run.dir={tmp_path / 'h'}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
@@ -72,12 +75,12 @@ def test_killed_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     finally:
         proc.wait(timeout=30)
     done = len(list(out.glob("shard-*.json")))
-    assert 2 <= done < 12 and not (out / "manifest.json").exists()
-    summary = run(compose_config([f"out_dir={out}", "workers=2", *SMALL]))
-    assert summary["generated"] == 720 - 64 * done  # complete shards were skipped
+    assert 2 <= done < 40 and not (out / "manifest.json").exists()
+    summary = run(compose_config([f"out_dir={out}", "workers=2", *kill]))
+    assert summary["generated"] == 2560 - 64 * done  # complete shards were skipped
     assert data_files(out) == data_files(reference)
     assert not list(out.glob(".*.tmp")), "temporary files of the killed run are cleaned up"
-    assert run(compose_config([f"out_dir={out}", "workers=1", *SMALL]))["generated"] == 0
+    assert run(compose_config([f"out_dir={out}", "workers=1", *kill]))["generated"] == 0
 
 
 def test_crash_between_renames_is_redone(reference, tmp_path):
