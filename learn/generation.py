@@ -200,6 +200,8 @@ def build_job(cfg) -> tuple[Job, dict]:
         shard = integer(shard, "shard", 0, job.n_shards - 1)
     mlflow_cfg = cfg.get("mlflow") or {"enabled": False}
     check_keys(mlflow_cfg, "mlflow", {"enabled"}, {"tracking_uri", "experiment", "artifact_location"})
+    if not isinstance(mlflow_cfg["enabled"], bool):
+        raise ConfigError(f"mlflow.enabled must be true or false, got {mlflow_cfg['enabled']!r}")
     progress = cfg.get("progress", True)
     if not isinstance(progress, bool):
         raise ConfigError(f"progress must be true or false, got {progress!r}")
