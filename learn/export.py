@@ -136,9 +136,9 @@ def export_cnn_pt2(net: StrainCNN, path) -> Path:
 
 def quantize_onnx(src, dst) -> Path:
     """Dynamic int8 quantisation of the weights of the MatMul / Gemm layers (onnxruntime)."""
-    from onnxruntime.quantization import QuantType, quantize_dynamic
-
     import logging
+
+    from onnxruntime.quantization import QuantType, quantize_dynamic
 
     dst = Path(dst)
     tmp = dst.with_name(f".{dst.stem}.tmp.onnx")

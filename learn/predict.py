@@ -123,8 +123,8 @@ def _load_onnx(path: Path, card):
 def _load_pt2(path: Path, card):
     import torch
 
-    from .export import STD_NAMES
     from .cnn import TARGETS
+    from .export import STD_NAMES
 
     program = torch.export.load(str(path))
     module = program.module()
@@ -275,6 +275,9 @@ def validate_inputs(data: dict, source: str = "input") -> dict:
             _bad("phi_rad must be strictly increasing and span less than one revolution "
                  "(2 pi rad)")
         out["phi_rad"] = phi
+    for key in TARGETS:  # optional truth (e.g. heldout_sample.npz): copied into the output
+        if key in data and np.shape(data[key]) == (n,) and np.asarray(data[key]).dtype.kind in "fiu":
+            out[f"true_{key}"] = np.asarray(data[key], np.float64)
     return out
 
 
@@ -352,5 +355,8 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
     frame["pressure_kPa"] = inputs["pressure_kPa"]
     frame["speed_kmh"] = inputs["speed_kmh"]
     frame["n_angles_in"] = inputs["strain"].shape[1]
+    for key in TARGETS:
+        if f"true_{key}" in inputs:
+            frame[f"true_{key}"] = inputs[f"true_{key}"]
     frame["out_of_training_range"] = flags
     return frame

@@ -30,8 +30,15 @@ ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / 
 
 
 def run(cfg: DictConfig) -> int:
-    from learn.predict import (MODEL_SUFFIXES, OutOfRangeWarning, PredictInputError, load_model,
-                               predict_frame, read_inputs, validate_inputs)
+    from learn.predict import (
+        MODEL_SUFFIXES,
+        OutOfRangeWarning,
+        PredictInputError,
+        load_model,
+        predict_frame,
+        read_inputs,
+        validate_inputs,
+    )
 
     try:
         model_path, out = Path(cfg.model), Path(cfg.output)
@@ -65,8 +72,12 @@ def run(cfg: DictConfig) -> int:
         std = ""
         if "tread_depth_std_mm" in frame and row["tread_depth_std_mm"] == row["tread_depth_std_mm"]:
             std = f" (+- {row['tread_depth_std_mm']:.2f} mm, +- {row['load_std_N']:.0f} N)"
+        truth = ""
+        if "true_tread_depth_mm" in frame and "true_load_N" in frame:
+            truth = (f"  [true {row['true_tread_depth_mm']:.2f} mm, "
+                     f"{row['true_load_N']:.0f} N]")
         print(f"  trace {int(row['trace'])}: tread depth {row['tread_depth_mm']:.2f} "
-              f"{units['tread_depth_mm']}, load {row['load_N']:.0f} {units['load_N']}{std}")
+              f"{units['tread_depth_mm']}, load {row['load_N']:.0f} {units['load_N']}{std}{truth}")
     return 0
 
 
