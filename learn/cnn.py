@@ -43,10 +43,14 @@ class StrainCNN(nn.Module):
         Dropout before the output layer, in [0, 1).
     gaussian_nll : bool
         Add a log-variance head (uncertainty per prediction).
+    remove_offset : bool
+        Subtract each trace's mean over the revolution first: the gauge's zero offset
+        (tens of microstrain, as large as the wear signal) then cannot masquerade as wear.
     """
 
     def __init__(self, n_angles: int = 1024, channels=(16, 32, 48, 64, 64), kernel_size: int = 7,
-                 hidden: int = 128, dropout: float = 0.0, gaussian_nll: bool = False):
+                 hidden: int = 128, dropout: float = 0.0, gaussian_nll: bool = False,
+                 remove_offset: bool = True):
         super().__init__()
         channels = tuple(int(c) for c in channels)
         if not channels or min(channels) < 1:
@@ -60,6 +64,7 @@ class StrainCNN(nn.Module):
             raise ValueError(f"model.dropout must lie in [0, 1), got {dropout}")
         self.n_angles = int(n_angles)
         self.gaussian_nll = bool(gaussian_nll)
+        self.remove_offset = bool(remove_offset)
         blocks, c_in = [], 1
         for c in channels:
             blocks += [nn.Conv1d(c_in, c, kernel_size, stride=2, padding=kernel_size // 2,
@@ -101,7 +106,10 @@ class StrainCNN(nn.Module):
 
     def scale_inputs(self, strain, pressure_kPa, speed_kmh):
         """Physical inputs -> (standardised trace (B, 1, K), standardised scalars (B, 2))."""
-        x = (strain * _MICRO - self.strain_mean_ue) / self.strain_std_ue
+        ue = strain * _MICRO
+        if self.remove_offset:
+            ue = ue - ue.mean(dim=-1, keepdim=True)
+        x = (ue - self.strain_mean_ue) / self.strain_std_ue
         s = torch.stack([pressure_kPa, speed_kmh], dim=-1)
         return x.unsqueeze(1), (s - self.scalar_mean) / self.scalar_std
 

@@ -157,13 +157,17 @@ class WearDataModule(L.LightningDataModule):
         self.setup()
         return int(self.dataset.strain.shape[1])
 
-    def normalisation(self) -> dict:
-        """Scaling constants from (a seeded subsample of) the training traces only."""
+    def normalisation(self, remove_offset: bool = True) -> dict:
+        """Scaling constants from (a seeded subsample of) the training traces only.
+
+        ``remove_offset`` must match the network's (per-trace mean removed first)."""
         self.setup()
         train = self.indices.train
         rng = np.random.default_rng(self.seed + 1)
         sub = np.sort(rng.choice(train, min(self.norm_traces, len(train)), replace=False))
         ue = np.asarray(self.dataset.strain[sub], dtype=np.float64) * 1e6
+        if remove_offset:
+            ue -= ue.mean(1, keepdims=True)
         lab = self.dataset.labels.iloc[train]
         scal = lab[["pressure_kPa", "speed_kmh"]].to_numpy(float)
         tgt = lab[list(TARGETS)].to_numpy(float)

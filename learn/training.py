@@ -75,7 +75,7 @@ class _History(L.Callback):
 
 def _fit_cnn(cfg, dm, run, run_dir):
     net = instantiate(cfg.model.net, n_angles=dm.n_angles)
-    net.set_normalisation(**dm.normalisation())
+    net.set_normalisation(**dm.normalisation(remove_offset=net.remove_offset))
     module = instantiate(cfg.model.module, net=net)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     history = _History()
@@ -182,12 +182,16 @@ def _log_model(family, model, frame_example, ds, idx):
                                  input_example=x[:2], pip_requirements=_PIP["cnn"])
     else:
         import mlflow.sklearn
+        import skops.io as sio
+
+        trusted = [u for u in sio.get_untrusted_types(data=sio.dumps(model))
+                   if u.split(".")[0] in ("sklearn", "numpy", "scipy")]
 
         X = frame_example[list(FEATURE_NAMES) + list(KNOWN_INPUTS)].iloc[:8]
         y = pd.DataFrame(model.predict(X), columns=list(TARGETS))
         mlflow.sklearn.log_model(model, name="model", signature=infer_signature(X, y),
                                  input_example=X.iloc[:2], serialization_format="skops",
-                                 pip_requirements=_PIP["features"])
+                                 pip_requirements=_PIP["features"], skops_trusted_types=trusted)
 
 
 def train(cfg: DictConfig) -> dict:

@@ -6,6 +6,7 @@ net:
   kernel_size: 7
   hidden: 128
   dropout: 0.0
+  remove_offset: true   # subtract each trace's mean (gauge zero offset)
   gaussian_nll: false   # true: second head, a standard deviation per prediction (Gaussian NLL)
 module:
   _target_: learn.cnn.WearCNN

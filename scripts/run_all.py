@@ -1,0 +1,70 @@
+"""The main job (`make run`): dataset -> every model -> held-out evaluation -> runs/latest.
+
+    python scripts/run_all.py                      # default dataset and models
+    python scripts/run_all.py --models cnn ridge   # a subset
+
+1. generates the default dataset with ``scripts/generate.py`` unless it is already complete;
+2. trains each model with ``scripts/train.py model=<name>`` in its own process (so that the
+   peak memory of each model is its own), run directories under ``runs/main/<stamp>/``;
+3. re-evaluates the saved models with ``scripts/evaluate.py`` and writes the combined report to
+   ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file);
+4. prints the summary table and where the report and the MLflow runs are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("cnn", "ridge", "gpr", "svr", "gbt")
+
+
+def _run(cmd: list[str]) -> None:
+    print("+", " ".join(cmd), flush=True)
+    done = subprocess.run(cmd, cwd=ROOT)
+    if done.returncode != 0:
+        sys.exit(f"step failed ({done.returncode}): {' '.join(cmd)}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data-dir", default="data/strain-default", help="dataset directory")
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
+    ap.add_argument("--out", default="runs", help="root of runs/main and runs/latest")
+    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
+    ap.add_argument("--generate", nargs="*", default=[], help="extra scripts/generate.py overrides")
+    ap.add_argument("--train", nargs="*", default=[], help="extra scripts/train.py overrides")
+    args = ap.parse_args(argv)
+
+    py = sys.executable
+    data = Path(args.data_dir)
+    t0 = time.perf_counter()
+    if not (ROOT / data / "manifest.json").exists() and not (data / "manifest.json").exists():
+        _run([py, "scripts/generate.py", f"out_dir={data}", "progress=false",
+              f"mlflow.tracking_uri={args.tracking_uri}", *args.generate])
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    base = Path(args.out) / "main" / stamp
+    common = [f"data.path={data}", f"logger.mlflow.tracking_uri={args.tracking_uri}",
+              "experiment=default"]
+    run_dirs = []
+    for name in args.models:
+        run_dir = base / f"train_{name}"
+        _run([py, "scripts/train.py", f"model={name}", f"hydra.run.dir={run_dir}", *common,
+              *args.train])
+        run_dirs.append(str(run_dir))
+    _run([py, "scripts/evaluate.py", f"run_dirs=[{','.join(run_dirs)}]",
+          f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
+          f"data.path={data}", f"logger.mlflow.tracking_uri={args.tracking_uri}"])
+    print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
+    print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
+    print(f"run directories: {base}")
+    print(f"MLflow: mlflow ui --backend-store-uri {args.tracking_uri}  (experiment 'treadwear')")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
