@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test test-fast lint paper bench clean
+.PHONY: setup run test lint paper bench data bench-data verify-data clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,18 @@ paper: $(STAMP)
 ## Throughput of simulate_batch against a per-trace loop.
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_physics.py
+
+## Default dataset: 49,152 traces -> data/strain-default (docs/dataset.md); re-running resumes.
+data: $(STAMP)
+	$(BIN)/python scripts/generate.py
+
+## End-to-end dataset generation throughput (100,000 traces of 1024 angles).
+bench-data: $(STAMP)
+	$(BIN)/python scripts/bench_generate.py
+
+## Checksums of the default dataset (exit 1 on corruption).
+verify-data: $(STAMP)
+	$(BIN)/python scripts/generate.py verify=data/strain-default
 
 clean:
 	rm -rf runs outputs multirun .pytest_cache
