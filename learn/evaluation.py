@@ -118,7 +118,7 @@ def load_feature_model(path):
     import skops.io as sio
 
     untrusted = sio.get_untrusted_types(file=path)
-    bad = [t for t in untrusted if not t.split(".")[0] in ("sklearn", "numpy", "scipy", "builtins")]
+    bad = [t for t in untrusted if t.split(".")[0] not in ("sklearn", "numpy", "scipy", "builtins")]
     if bad:
         raise ValueError(f"{path} contains non-scikit-learn types {bad}; refusing to load")
     return sio.load(path, trusted=untrusted)

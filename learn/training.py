@@ -223,11 +223,9 @@ def train(cfg: DictConfig) -> dict:
             model, ckpt, history, trainer = _fit_cnn(cfg, dm, run, run_dir)
             if model is None:  # DDP: only rank 0 evaluates and writes
                 return {}
-            x_key = "epoch"
             cv = []
         else:
             model, history, cv, example = _fit_features(cfg, dm, run_dir)
-            x_key = "n_train"
         train_time_s = time.perf_counter() - t0
 
         frames = []
@@ -263,7 +261,6 @@ def train(cfg: DictConfig) -> dict:
                 mlflow.log_artifact(str(run_dir / name), artifact_path="report")
             if cfg.logger.mlflow.get("log_model", True):
                 _log_model(cfg.model.family, model, example, ds, idx.val)
-        _ = x_key
     log.info("run dir %s", run_dir)
     return summary
 
