@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test lint paper bench data bench-data verify-data clean
+.PHONY: setup run test lint paper bench data bench-data verify-data bench-inference clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -44,6 +44,10 @@ bench-data: $(STAMP)
 ## Checksums of the default dataset (exit 1 on corruption).
 verify-data: $(STAMP)
 	$(BIN)/python scripts/generate.py verify=data/strain-default
+
+## ONNX Runtime latency (batch 1 / 256) and model size of the exported CNN.
+bench-inference: $(STAMP)
+	$(BIN)/python scripts/bench_inference.py --model runs/latest/export/cnn.onnx
 
 clean:
 	rm -rf runs outputs multirun .pytest_cache

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from .contact import brush_stress, project_on_ring, unitire_shape
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
@@ -30,6 +31,7 @@ _A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any mor
 _FIXED_POINT_TOL_M = 1e-8
 _FIXED_POINT_MAX_ITER = 60
 _BLOCK = 1024  # traces per internal block
+_THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
 
 
 @dataclass(frozen=True)
@@ -247,12 +249,15 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
         raise ValueError(f"load_grid must be an integer >= 256, got {load_grid!r}")
     # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass.
+    # The block's matrix products are small, so threaded BLAS costs more than it gains
+    # (measured 3x slower on 2 busy cores); parallelise over processes instead.
     parts = []
-    for start in range(0, B, _BLOCK):
-        sl = slice(start, min(start + _BLOCK, B))
-        cb = {k: v[sl] for k, v in c.items()}
-        pb = {k: (v[sl] if np.ndim(v) == 2 else v) for k, v in p.items()}
-        parts.append(_simulate_block(pb, cb, params.n_modes, n_angles, load_grid))
+    with _THREADPOOLS.limit(limits=1, user_api="blas"):
+        for start in range(0, B, _BLOCK):
+            sl = slice(start, min(start + _BLOCK, B))
+            cb = {k: v[sl] for k, v in c.items()}
+            pb = {k: (v[sl] if np.ndim(v) == 2 else v) for k, v in p.items()}
+            parts.append(_simulate_block(pb, cb, params.n_modes, n_angles, load_grid))
     phi_out = -np.pi + 2 * np.pi * np.arange(n_angles) / n_angles
     cat = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
     return SimulationResult(phi=phi_out, **cat)
