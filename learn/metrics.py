@@ -27,8 +27,11 @@ DEFAULT_LOAD_BINS_N = (0.0, 3000.0, 4000.0, 5000.0, 6000.0, 1e9)
 
 
 def _r2(y, p):
+    # NaN where the truth is one value (a single wear level), up to float rounding.
+    if np.ptp(y) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))):
+        return float("nan")
     ss = float(np.sum((y - y.mean()) ** 2))
-    return float(1 - np.sum((y - p) ** 2) / ss) if ss > 0 else float("nan")
+    return float(1 - np.sum((y - p) ** 2) / ss)
 
 
 def regression_metrics(frame: pd.DataFrame) -> dict:
