@@ -9,8 +9,9 @@ defaults:
 
 # Dataset directory, relative to the working directory (Hydra 1.3 does not chdir).
 out_dir: data/strain-default
-# 49,152 traces = 6 shards of 8,192 (balanced Sobol' nets), about 3,800 per wear level.
-n_traces: 49152
+# 98,304 traces = 12 shards of 8,192 (balanced Sobol' nets), about 7,600 per wear level: the
+# estimators gain from every extra trace (docs/learning.md), and generation takes ~15 s.
+n_traces: 98304
 # Every random draw derives from this seed and the shard index.
 seed: 2490
 # Local processes; 0 or null = all cores. Does not change the data.

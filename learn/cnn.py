@@ -2,9 +2,9 @@
 
 :class:`StrainCNN` is a plain ``nn.Module`` whose ``forward(strain, pressure_kPa, speed_kmh)``
 takes physical units (strain [-], pressure [kPa], speed [km/h]) and returns
-``(tread_depth_mm, load_N)``. Every scaling constant (per-angle strain mean / std in
-microstrain, scalar and target means / stds) is a registered buffer, so the graph exported by
-``torch.export`` / ONNX contains all of its input and output scaling.
+``(tread_depth_mm, load_N)``. Every constant (the DFT basis, feature and target means / stds)
+is a registered buffer, so the graph exported by ``torch.export`` / ONNX contains all of its
+input and output scaling.
 
 :class:`WearCNN` is the ``LightningModule`` around it: it trains on standardised targets with an
 MSE loss or, with ``gaussian_nll=True``, a Gaussian negative log-likelihood whose second head
@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import lightning as L
+import numpy as np
 import torch
 from torch import nn
 
@@ -27,12 +28,24 @@ _MICRO = 1e6
 
 
 class StrainCNN(nn.Module):
-    """Strided 1D convolutions over the trace, fused with the known scalars by an MLP.
+    """Two views of one trace, fused with the known scalars by an MLP.
+
+    * a **spectral branch**: a fixed real DFT (a buffer, so it exports as one matrix product)
+      gives the ring harmonics n = 2..``n_harmonics`` of the trace. In the ring model the wear
+      enters the longitudinal-stress forcing of mode n through the factor 1 + (1 - n^2) l / R
+      (Eq. 50 with q_beta = l q_v, Eq. 57), so the bristle length shows as a shape of the
+      spectrum; harmonics 0 and 1 carry the gauge offset and drift and no bending strain;
+    * a **convolutional branch**: strided 1-D convolutions over the contact region (the central
+      ``window`` fraction of the revolution, decimated by ``decimate``), global average and max
+      pooled, for the local shape of the peaks.
+
+    Both views are divided by the trace's spectral norm, so that a gauge-gain error cannot pass
+    for wear; the log of that norm joins pressure and speed as a scalar input.
 
     Parameters
     ----------
     n_angles : int
-        Samples per trace (divisible by 2**len(channels)).
+        Samples per revolution.
     channels : sequence of int
         Output channels of the conv blocks; each block halves the length.
     kernel_size : int
@@ -44,80 +57,114 @@ class StrainCNN(nn.Module):
     gaussian_nll : bool
         Add a log-variance head (uncertainty per prediction).
     remove_offset : bool
-        Subtract each trace's mean over the revolution first: the gauge's zero offset
-        (tens of microstrain, as large as the wear signal) then cannot masquerade as wear.
+        Subtract each trace's mean first (the gauge's zero offset) in the conv branch.
+    n_harmonics : int
+        Highest ring harmonic of the spectral branch (2 <= n_harmonics < n_angles / 2).
+    window : float
+        Fraction of the revolution, centred on the contact, seen by the conv branch (0, 1].
+    decimate : int
+        Keep every ``decimate``-th sample of the window in the conv branch.
     """
 
-    def __init__(self, n_angles: int = 1024, channels=(16, 32, 48, 64, 64), kernel_size: int = 7,
-                 hidden: int = 128, dropout: float = 0.0, gaussian_nll: bool = False,
-                 remove_offset: bool = True):
+    def __init__(self, n_angles: int = 1024, channels=(8, 16, 32, 32), kernel_size: int = 7,
+                 hidden: int = 256, dropout: float = 0.0, gaussian_nll: bool = False,
+                 remove_offset: bool = True, n_harmonics: int = 48, window: float = 0.5,
+                 decimate: int = 2):
         super().__init__()
         channels = tuple(int(c) for c in channels)
         if not channels or min(channels) < 1:
             raise ValueError(f"model.channels must be a non-empty list of positive ints, got {channels}")
         if kernel_size < 1 or kernel_size % 2 == 0:
             raise ValueError(f"model.kernel_size must be a positive odd integer, got {kernel_size}")
-        if n_angles % (2 ** len(channels)) != 0:
-            raise ValueError(
-                f"n_angles={n_angles} must be divisible by 2**len(model.channels)={2 ** len(channels)}")
         if not 0 <= dropout < 1:
             raise ValueError(f"model.dropout must lie in [0, 1), got {dropout}")
+        if not 2 <= n_harmonics < n_angles // 2:
+            raise ValueError(f"model.n_harmonics must lie in [2, n_angles/2), got {n_harmonics}")
+        if not 0 < window <= 1:
+            raise ValueError(f"model.window must lie in (0, 1], got {window}")
+        if decimate < 1:
+            raise ValueError(f"model.decimate must be a positive integer, got {decimate}")
+        half = int(round(window * n_angles / 2))
         self.n_angles = int(n_angles)
+        self.start, self.stop = n_angles // 2 - half, n_angles // 2 + half  # phi = 0 at n_angles/2
+        self.decimate = int(decimate)
+        n_window = len(range(self.start, self.stop, self.decimate))
+        if n_window < 2 ** len(channels):
+            raise ValueError(f"model.window keeps {n_window} samples, fewer than the "
+                             f"2**len(model.channels) = {2 ** len(channels)} the conv blocks need")
         self.gaussian_nll = bool(gaussian_nll)
         self.remove_offset = bool(remove_offset)
         blocks, c_in = [], 1
         for c in channels:
-            blocks += [nn.Conv1d(c_in, c, kernel_size, stride=2, padding=kernel_size // 2,
-                                 padding_mode="circular", bias=False),
+            blocks += [nn.Conv1d(c_in, c, kernel_size, stride=2, padding=kernel_size // 2, bias=False),
                        nn.BatchNorm1d(c), nn.GELU()]
             c_in = c
         self.features = nn.Sequential(*blocks)
-        n_flat = c_in * (n_angles // 2 ** len(channels))
+        # Real DFT over phi_k = -pi + 2 pi k / K: columns cos(n phi), -sin(n phi), n = 2..N.
+        phi = -math.pi + 2 * math.pi * torch.arange(n_angles, dtype=torch.float64) / n_angles
+        n = torch.arange(2, n_harmonics + 1, dtype=torch.float64)
+        arg = phi[:, None] * n[None, :]
+        dft = torch.cat([torch.cos(arg), -torch.sin(arg)], dim=1) * (2.0 / n_angles)
+        self.register_buffer("dft", dft.float())
+        n_side = dft.shape[1] + 3  # spectrum + pressure, speed, log spectral norm
         n_out = len(TARGETS) * (2 if gaussian_nll else 1)
-        # The scalars enter both fusion layers, so that they can gate the trace features.
-        self.fuse1 = nn.Linear(n_flat + 2, hidden)
-        self.fuse2 = nn.Linear(hidden + 2, hidden)
+        self.fuse1 = nn.Linear(2 * c_in + n_side, hidden)
+        self.fuse2 = nn.Linear(hidden, hidden)
         self.act = nn.GELU()
         self.drop = nn.Dropout(dropout)
         self.out = nn.Linear(hidden, n_out)
-        # Normalisation constants (set from the training split by set_normalisation).
-        self.register_buffer("strain_mean_ue", torch.zeros(n_angles))
-        self.register_buffer("strain_std_ue", torch.ones(n_angles))
-        self.register_buffer("scalar_mean", torch.zeros(2))  # pressure_kPa, speed_kmh
-        self.register_buffer("scalar_std", torch.ones(2))
+        # Normalisation constants, fitted on training traces by fit_normalisation.
+        self.register_buffer("window_mean", torch.zeros(n_window))
+        self.register_buffer("window_std", torch.ones(n_window))
+        self.register_buffer("side_mean", torch.zeros(n_side))
+        self.register_buffer("side_std", torch.ones(n_side))
         self.register_buffer("target_mean", torch.zeros(len(TARGETS)))
         self.register_buffer("target_std", torch.ones(len(TARGETS)))
 
-    @torch.no_grad()
-    def set_normalisation(self, strain_mean_ue, strain_std_ue, scalar_mean, scalar_std,
-                          target_mean, target_std):
-        """Copy scaling constants (microstrain per angle, scalars, targets) into the buffers."""
-        for name, value in [("strain_mean_ue", strain_mean_ue), ("strain_std_ue", strain_std_ue),
-                            ("scalar_mean", scalar_mean), ("scalar_std", scalar_std),
-                            ("target_mean", target_mean), ("target_std", target_std)]:
-            buf = getattr(self, name)
-            value = torch.as_tensor(value, dtype=buf.dtype)
-            if value.shape != buf.shape:
-                raise ValueError(f"{name} must have shape {tuple(buf.shape)}, got {tuple(value.shape)}")
-            if name.endswith("std") or name.endswith("std_ue"):
-                if not torch.all(value > 0):
-                    raise ValueError(f"{name} must be > 0")
-            buf.copy_(value)
-
-    def scale_inputs(self, strain, pressure_kPa, speed_kmh):
-        """Physical inputs -> (standardised trace (B, 1, K), standardised scalars (B, 2))."""
+    def _views(self, strain, pressure_kPa, speed_kmh):
+        """Unstandardised (window (B, W), side features (B, 2M + 3)) from physical inputs."""
         ue = strain * _MICRO
         if self.remove_offset:
             ue = ue - ue.mean(dim=-1, keepdim=True)
-        x = (ue - self.strain_mean_ue) / self.strain_std_ue
-        s = torch.stack([pressure_kPa, speed_kmh], dim=-1)
-        return x.unsqueeze(1), (s - self.scalar_mean) / self.scalar_std
+        spec = ue @ self.dft
+        norm = torch.sqrt((spec * spec).sum(dim=-1, keepdim=True)) + 1e-6
+        window = ue[:, self.start:self.stop:self.decimate] / norm
+        side = torch.cat([spec / norm, pressure_kPa[:, None], speed_kmh[:, None], torch.log(norm)], dim=1)
+        return window, side
+
+    @torch.no_grad()
+    def fit_normalisation(self, strain, pressure_kPa, speed_kmh, targets):
+        """Set every scaling buffer from training traces (arrays or tensors).
+
+        strain [-] (B, n_angles), pressure [kPa] (B,), speed [km/h] (B,), targets (B, 2) as
+        (tread_depth_mm, load_N).
+        """
+        t = [torch.tensor(np.asarray(v, dtype=np.float32)) for v in (strain, pressure_kPa, speed_kmh, targets)]
+        if t[0].ndim != 2 or t[0].shape[1] != self.n_angles or t[0].shape[0] < 2:
+            raise ValueError(f"strain must have shape (B >= 2, {self.n_angles}), got {tuple(t[0].shape)}")
+        if t[3].shape != (t[0].shape[0], len(TARGETS)):
+            raise ValueError(f"targets must have shape (B, {len(TARGETS)}), got {tuple(t[3].shape)}")
+        if not all(torch.isfinite(v).all() for v in t):
+            raise ValueError("normalisation inputs must be finite")
+        window, side = self._views(*t[:3])
+        for name, value in (("window", window), ("side", side), ("target", t[3])):
+            std = value.std(0)
+            getattr(self, f"{name}_mean").copy_(value.mean(0))
+            # floor: features that barely vary must not blow noise up to unit variance
+            getattr(self, f"{name}_std").copy_(torch.clamp(std, min=1e-3 * float(std.max()) + 1e-9))
+
+    def scale_inputs(self, strain, pressure_kPa, speed_kmh):
+        """Physical inputs -> (standardised window (B, 1, W), standardised side features)."""
+        window, side = self._views(strain, pressure_kPa, speed_kmh)
+        x = (window - self.window_mean) / self.window_std
+        return x.unsqueeze(1), (side - self.side_mean) / self.side_std
 
     def forward_scaled(self, x, s):
         """Standardised inputs -> (standardised means (B, 2), log-variances (B, 2) or None)."""
-        h = self.features(x).flatten(1)
-        h = self.act(self.fuse1(torch.cat([h, s], dim=1)))
-        h = self.act(self.fuse2(torch.cat([h, s], dim=1)))
+        g = self.features(x)
+        h = torch.cat([g.mean(dim=-1), g.amax(dim=-1), s], dim=1)
+        h = self.act(self.fuse1(h))
+        h = self.act(self.fuse2(h))
         out = self.out(self.drop(h))
         if self.gaussian_nll:
             mu, log_var = out[:, :len(TARGETS)], out[:, len(TARGETS):].clamp(-12.0, 6.0)

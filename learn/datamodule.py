@@ -157,27 +157,20 @@ class WearDataModule(L.LightningDataModule):
         self.setup()
         return int(self.dataset.strain.shape[1])
 
-    def normalisation(self, remove_offset: bool = True) -> dict:
-        """Scaling constants from (a seeded subsample of) the training traces only.
-
-        ``remove_offset`` must match the network's (per-trace mean removed first)."""
+    def normalisation_sample(self) -> dict:
+        """A seeded subsample of the training traces (never held-out or validation ones) for
+        :meth:`learn.cnn.StrainCNN.fit_normalisation`: strain [-], pressure_kPa, speed_kmh and
+        targets (tread_depth_mm, load_N)."""
         self.setup()
         train = self.indices.train
         rng = np.random.default_rng(self.seed + 1)
         sub = np.sort(rng.choice(train, min(self.norm_traces, len(train)), replace=False))
-        ue = np.asarray(self.dataset.strain[sub], dtype=np.float64) * 1e6
-        if remove_offset:
-            ue -= ue.mean(1, keepdims=True)
-        lab = self.dataset.labels.iloc[train]
-        scal = lab[["pressure_kPa", "speed_kmh"]].to_numpy(float)
-        tgt = lab[list(TARGETS)].to_numpy(float)
-        std = ue.std(0)
+        lab = self.dataset.labels.iloc[sub]
         return {
-            "strain_mean_ue": ue.mean(0),
-            # floor: angles that barely vary must not blow noise up to unit variance
-            "strain_std_ue": np.maximum(std, 0.05 * std.max() + 1e-6),
-            "scalar_mean": scal.mean(0), "scalar_std": np.maximum(scal.std(0), 1e-6),
-            "target_mean": tgt.mean(0), "target_std": np.maximum(tgt.std(0), 1e-6),
+            "strain": np.asarray(self.dataset.strain[sub], dtype=np.float32),
+            "pressure_kPa": lab["pressure_kPa"].to_numpy(np.float32),
+            "speed_kmh": lab["speed_kmh"].to_numpy(np.float32),
+            "targets": lab[list(TARGETS)].to_numpy(np.float32),
         }
 
     def _loader(self, indices, shuffle):

@@ -91,9 +91,11 @@ def output_names(net: StrainCNN) -> tuple[str, ...]:
 def _example(net: StrainCNN, batch: int = 3):
     g = torch.Generator().manual_seed(0)
     k = net.n_angles
-    strain = (net.strain_mean_ue + net.strain_std_ue * torch.randn(batch, k, generator=g)) * 1e-6
-    return (strain.float(), torch.full((batch,), float(net.scalar_mean[0])),
-            torch.full((batch,), float(net.scalar_mean[1])))
+    phi = torch.linspace(-torch.pi, torch.pi, k + 1)[:-1]
+    strain = 5e-3 * torch.exp(-(phi / 0.2) ** 2) + 1e-5 * torch.randn(batch, k, generator=g)  # a contact-like trace
+    # side features: spectrum, then pressure [kPa], speed [km/h], log spectral norm
+    return (strain.float(), torch.full((batch,), float(net.side_mean[-3])),
+            torch.full((batch,), float(net.side_mean[-2])))
 
 
 def _dynamic_shapes():

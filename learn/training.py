@@ -75,7 +75,7 @@ class _History(L.Callback):
 
 def _fit_cnn(cfg, dm, run, run_dir):
     net = instantiate(cfg.model.net, n_angles=dm.n_angles)
-    net.set_normalisation(**dm.normalisation(remove_offset=net.remove_offset))
+    net.fit_normalisation(**dm.normalisation_sample())
     module = instantiate(cfg.model.module, net=net)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     history = _History()

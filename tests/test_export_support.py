@@ -39,14 +39,11 @@ def build_runs(root: Path) -> dict:
     idx = WearLevelSplit(heldout=HELDOUT).split(ds.labels["wear_mm"].to_numpy())
     train = idx.train
     lab = ds.labels.iloc[train]
-    ue = np.asarray(ds.strain[train], np.float64) * 1e6
     torch.manual_seed(0)
     net = StrainCNN(**NET_CONFIG)
-    net.set_normalisation(ue.mean(0), ue.std(0) + 1.0,
-                          lab[["pressure_kPa", "speed_kmh"]].mean().to_numpy(),
-                          lab[["pressure_kPa", "speed_kmh"]].std().to_numpy(),
-                          lab[["tread_depth_mm", "load_N"]].mean().to_numpy(),
-                          lab[["tread_depth_mm", "load_N"]].std().to_numpy())
+    net.fit_normalisation(np.asarray(ds.strain[train], np.float32), lab["pressure_kPa"].to_numpy(np.float32),
+                          lab["speed_kmh"].to_numpy(np.float32),
+                          lab[["tread_depth_mm", "load_N"]].to_numpy(np.float32))
     common = {"train_levels_mm": list(idx.train_levels_mm), "heldout": HELDOUT,
               "dataset": str(ds.path), "metrics": FAKE_METRICS}
     cnn_dir = root / "train_cnn"
