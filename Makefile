@@ -14,9 +14,13 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-## Main job.
+## Main job: the paper's studies, the default dataset, every model on held-out wear levels,
+## the exported CNN and predictions on held-out traces (README).
 run: $(STAMP)
 	$(BIN)/python scripts/reproduce_paper.py out_dir=runs/paper
+	$(BIN)/python scripts/run_all.py
+	$(BIN)/python scripts/export.py run_dir=runs/latest
+	$(BIN)/python scripts/predict.py model=runs/latest/export/cnn.onnx input=runs/latest/export/heldout_sample.npz output=runs/latest/export/heldout_predictions.csv
 
 ## The test suite (what CI runs).
 test: $(STAMP)

@@ -3,6 +3,7 @@
 defaults:
   - override /split: wear_levels
 data:
-  max_train_traces: 24000   # seeded subsample of the ~30,600 training traces (time budget)
+  max_train_traces: null    # every training trace (~61,000 of the default 98,304)
+  batch_size: 256
 trainer:
-  max_epochs: 12
+  max_epochs: 30            # ~4 s per epoch on 2 cores; the cosine schedule spans all of them
