@@ -9,8 +9,10 @@ cnn_name: null
 # Held-out traces for the ONNX / .pt2 parity check, and in heldout_sample.npz for predict.py.
 n_parity: 256
 n_sample: 8
-# Also write cnn.int8.onnx (dynamic int8 quantisation of the dense layers, ~2.3x smaller).
-quantize: true
+# Also write cnn.int8.onnx (dynamic int8 quantisation of the dense layers). Off by default: the
+# wear lives in fine detail of the trace's spectrum, and int8 weights moved the default CNN's
+# tread depth by up to 1.06 mm on held-out traces (0.00005 mm for float32 ONNX).
+quantize: false
 seed: 0
 # Parity tolerances [mm] and [N]: the export fails when ONNX Runtime or .pt2 deviate more.
 tolerance:

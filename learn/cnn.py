@@ -104,8 +104,11 @@ class StrainCNN(nn.Module):
         phi = -math.pi + 2 * math.pi * torch.arange(n_angles, dtype=torch.float64) / n_angles
         n = torch.arange(2, n_harmonics + 1, dtype=torch.float64)
         arg = phi[:, None] * n[None, :]
-        dft = torch.cat([torch.cos(arg), -torch.sin(arg)], dim=1) * (2.0 / n_angles)
-        self.register_buffer("dft", dft.float())
+        dft = torch.cat([torch.cos(arg), -torch.sin(arg)], dim=1)
+        # Stored in float16 (half the exported file); the product runs in float32. The rounding
+        # is a fixed linear map learned through like any other, and loses no information.
+        self.register_buffer("dft", dft.half())
+        self.dft_scale = 2.0 / n_angles
         n_side = dft.shape[1] + 3  # spectrum + pressure, speed, log spectral norm
         n_out = len(TARGETS) * (2 if gaussian_nll else 1)
         self.fuse1 = nn.Linear(2 * c_in + n_side, hidden)
@@ -126,7 +129,7 @@ class StrainCNN(nn.Module):
         ue = strain * _MICRO
         if self.remove_offset:
             ue = ue - ue.mean(dim=-1, keepdim=True)
-        spec = ue @ self.dft
+        spec = (ue @ self.dft.float()) * self.dft_scale
         norm = torch.sqrt((spec * spec).sum(dim=-1, keepdim=True)) + 1e-6
         window = ue[:, self.start:self.stop:self.decimate] / norm
         side = torch.cat([spec / norm, pressure_kPa[:, None], speed_kmh[:, None], torch.log(norm)], dim=1)

@@ -2,7 +2,7 @@
 
 >>> ds = open_dataset("data/strain-default")        # doctest: +SKIP
 >>> ds.strain.shape, ds.strain.dtype                 # doctest: +SKIP
-((49152, 1024), dtype('float32'))
+((98304, 1024), dtype('float32'))
 >>> x = ds.strain[ds.labels.index[ds.labels.wear_mm == 3.0]]   # doctest: +SKIP
 
 ``strain`` is memory-mapped shard by shard and opened lazily, so a :class:`StrainDataset` can be

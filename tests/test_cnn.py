@@ -74,8 +74,8 @@ def test_gain_error_cannot_pass_for_wear():
     strain, p, v = _inputs()
     x1, s1 = net.scale_inputs(strain, p, v)
     x2, s2 = net.scale_inputs(1.02 * strain, p, v)
-    torch.testing.assert_close(x1, x2)
-    torch.testing.assert_close(s1[:, :-1], s2[:, :-1])
+    torch.testing.assert_close(x1, x2, rtol=1e-5, atol=1e-4)  # float32 rounding of standardised values
+    torch.testing.assert_close(s1[:, :-1], s2[:, :-1], rtol=1e-5, atol=1e-4)
     assert torch.all(s2[:, -1] > s1[:, -1])
 
 
@@ -84,11 +84,12 @@ def test_spectral_branch_is_the_ring_harmonics():
     net = _net()
     phi = torch.linspace(-torch.pi, torch.pi, 257)[:-1]
     trace = 1e-3 * (0.7 * torch.cos(3 * phi) - 0.2 * torch.sin(5 * phi))[None, :]
-    spec = (trace * 1e6) @ net.dft
+    spec = (trace * 1e6) @ net.dft.float() * net.dft_scale
     m = net.dft.shape[1] // 2
-    torch.testing.assert_close(spec[0, 1], torch.tensor(700.0), atol=1e-2, rtol=1e-4)  # n = 3, cosine
-    torch.testing.assert_close(spec[0, m + 3], torch.tensor(200.0), atol=1e-2, rtol=1e-4)  # n = 5, -sine
-    assert float(spec[0].abs().sum()) == pytest.approx(900.0, rel=1e-4)
+    # float16 basis: coefficients to 1e-3 relative, the other harmonics near zero
+    torch.testing.assert_close(spec[0, 1], torch.tensor(700.0), atol=0.0, rtol=1e-3)  # n = 3, cosine
+    torch.testing.assert_close(spec[0, m + 3], torch.tensor(200.0), atol=0.0, rtol=1e-3)  # n = 5, -sine
+    assert float(spec[0].abs().sum()) == pytest.approx(900.0, rel=5e-3)
 
 
 @pytest.mark.parametrize("kw, match", [

@@ -82,7 +82,7 @@ def exported() -> dict:
     runs = build_runs(root)
     out = root / "latest" / "export"
     res = run_script("export.py", f"run_dir={runs['latest']}", f"out_dir={out}",
-                     f"registry.tracking_uri=sqlite:///{root}/mlflow.db", "n_parity=64")
+                     f"registry.tracking_uri=sqlite:///{root}/mlflow.db", "n_parity=64", "quantize=true")
     return {**runs, "root": root, "out": out, "result": res,
             "tracking_uri": f"sqlite:///{root}/mlflow.db"}
 

@@ -64,7 +64,7 @@ def test_compose_inside_an_initialised_hydra():
 
 def test_defaults_are_valid_and_documented_sizes():
     job, options = build_job(compose_config())
-    assert job.n_traces == 49152 and job.shard_size == 8192 and job.n_shards == 6
+    assert job.n_traces == 98304 and job.shard_size == 8192 and job.n_shards == 12
     assert job.plan.wear_levels_mm == tuple(0.5 * i for i in range(13))
     assert options["workers"] >= 1 and options["shard"] is None
 
