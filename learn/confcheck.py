@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-__all__ = ["ConfigError", "check_keys", "number", "integer", "value_range"]
+__all__ = ["ConfigError", "check_keys", "number", "integer", "value_range", "flatten"]
 
 
 class ConfigError(ValueError):
@@ -78,3 +78,14 @@ def value_range(section, key: str, low: float = -math.inf, high: float = math.in
     if lo > hi:
         raise ConfigError(f"{key}.min ({lo:g}) must not exceed {key}.max ({hi:g})")
     return lo, hi
+
+
+def flatten(d: Mapping, prefix: str = "") -> dict:
+    """Nested mapping -> one level with dotted keys (``{"a": {"b": 1}}`` -> ``{"a.b": 1}``)."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out

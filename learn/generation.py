@@ -34,7 +34,7 @@ import pandas as pd
 
 from physics import TireParameters, simulate_batch
 
-from .confcheck import ConfigError, check_keys, integer
+from .confcheck import ConfigError, check_keys, flatten, integer
 from .sampling import REGIMES, SamplingPlan, physics_inputs
 from .sensor import SensorModel
 from .storage import (
@@ -260,7 +260,7 @@ def _check_plan(job: Job) -> None:
     if path.exists():
         old = read_json(path)
         if old.get("plan_hash") != job.plan_hash:
-            diff = _diff(_flatten(old.get("config", {})), _flatten(job.data_config))
+            diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
             raise ConfigError(
                 f"out_dir {job.out_dir} holds a dataset made with a different configuration "
                 f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
@@ -270,14 +270,6 @@ def _check_plan(job: Job) -> None:
                       "config": job.data_config})
 
 
-def _flatten(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _diff(old, new):

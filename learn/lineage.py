@@ -13,6 +13,8 @@ import contextlib
 import warnings
 from pathlib import Path
 
+from .confcheck import flatten
+
 __all__ = ["mlflow_dataset", "log_generation", "DEFAULT_TRACKING_URI"]
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
@@ -42,14 +44,6 @@ def _quiet():
         yield
 
 
-def _flatten(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = str(v)[:500]
-    return out
 
 
 def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacard: Path,
@@ -77,7 +71,7 @@ def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacar
         experiment_id = experiment.experiment_id
     out = Path(job.out_dir)
     with mlflow.start_run(experiment_id=experiment_id, run_name=f"generate-{manifest['name']}") as run:
-        mlflow.log_params(_flatten(job.data_config))
+        mlflow.log_params({k: str(v)[:500] for k, v in flatten(job.data_config).items()})
         metrics = {"n_traces": job.n_traces, "n_shards": job.n_shards,
                    "traces_generated": summary["generated"], "generation_s": summary["seconds"]}
         if summary.get("traces_per_s"):

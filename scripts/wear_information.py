@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from physics import TireParameters, simulate_batch  # noqa: E402
+from physics import PAPER_205_55R16, simulate_batch  # noqa: E402
 
 SQ12 = np.sqrt(12.0)
 #: Nuisance parameters: nominal value and prior standard deviation (uniform ranges of
@@ -40,7 +40,7 @@ PRIORS = {
 
 def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3.6, wear_m=0.003,
                noise_ue=5.0, gain_pct=1.0, offset_ue=20.0, drift_ue=2.0, jitter_deg=0.2,
-               nuisances=True, params=TireParameters()):
+               nuisances=True, params=PAPER_205_55R16):
     """Cramér-Rao bounds (wear [mm], load [N]) for one trace at one operating point."""
     nominal = {k: v for k, (v, _) in PRIORS.items()}
 
@@ -54,8 +54,8 @@ def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3
     K = base.size
     cols, prior_sd = [], []
     for name, step, scale in (("wear_m", 1e-4, 1e-3), ("load_N", 5.0, 1.0), ("slip_ratio", 1e-4, 1.0)):
-        cols.append((trace(**{name: {"wear_m": wear_m, "load_N": load_N, "slip_ratio": slip_ratio}[name] + step}) - base)
-                    / step * scale)
+        value = {"wear_m": wear_m, "load_N": load_N, "slip_ratio": slip_ratio}[name]
+        cols.append((trace(**{name: value + step}) - base) / step * scale)
         prior_sd.append(None)  # what is being estimated has no prior
     if nuisances:
         for name, (value, sd) in PRIORS.items():

@@ -1,6 +1,5 @@
 """StrainCNN: scaling inside the graph as buffers, physical-unit forward, determinism, errors."""
 
-import numpy as np
 import pytest
 import torch
 
