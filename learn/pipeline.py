@@ -35,6 +35,11 @@ SHORTFALL_NOTES = """\
   almost no wear information: the tread-depth error of every model is largest in the central
   slip-ratio bin (see the breakdowns). A vehicle would average over a drive or use traces under
   traction / braking.
+- `scripts/wear_information.py` bounds what any estimator can do with one trace of the default
+  data (Cramér-Rao, linearised physics, the dataset's nuisance spreads as priors): about
+  0.1-0.35 mm under traction or braking (|kappa| >= 0.005), 0.5-1.5 mm for |kappa| <= 0.003.
+  With 30 % of the traces cruising, a per-trace RMSE of 0.3 mm over all slip ratios is out of
+  reach on this data; the models are still 2-5x above the bound under slip.
 - The 1 % RMS gain error of the gauge scales the whole trace like a load change, and the
   tyre-to-tyre stiffness spread (5-10 %) changes the footprint like wear does; both limit the
   load and wear accuracy of single traces.

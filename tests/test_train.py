@@ -189,3 +189,17 @@ def test_multirun_sweep_cli(tiny, tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     runs = sorted((tmp_path / "multi").glob("*_*/metrics.json"))
     assert [json.loads(p.read_text())["name"] for p in runs] == ["cnn", "ridge", "gpr"]
+
+
+@pytest.mark.slow
+def test_optuna_sweep_of_the_cnn(tiny, tmp_path):
+    """`-m experiment=cnn_optuna` runs the Optuna sweeper on the validation metric."""
+    cmd = [sys.executable, "scripts/train.py", "-m", "experiment=cnn_optuna", "hydra.sweeper.n_trials=2",
+           "hydra.sweeper.sampler.n_startup_trials=2", f"data.path={tiny}", "data.max_train_traces=200",
+           "trainer.max_epochs=1", "trainer.enable_progress_bar=false", *TINY_CNN[:1],
+           f"hydra.sweep.dir={tmp_path / 'optuna'}", f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert len(list((tmp_path / "optuna").glob("*_cnn/metrics.json"))) == 2
+    best = (tmp_path / "optuna" / "optimization_results.yaml").read_text()
+    assert "best_params" in best and "best_value" in best

@@ -16,3 +16,4 @@ params:
   model.net.kernel_size: choice(5, 7, 9)
   model.net.hidden: choice(64, 128, 256)
   data.batch_size: choice(64, 128, 256)
+  model.net.n_harmonics: choice(32, 48, 64)
