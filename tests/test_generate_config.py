@@ -86,3 +86,11 @@ def test_cli_exits_nonzero_naming_the_key(tmp_path):
     assert proc.returncode != 0
     assert "sensor.noise_ue_rms" in proc.stderr + proc.stdout
     assert not (tmp_path / "d").exists()
+
+
+def test_paper_tire_config_is_the_physics_default():
+    """conf/tire/paper_205_55r16.yaml and physics.PAPER_205_55R16 are the same tyre."""
+    from physics import PAPER_205_55R16
+
+    job, _ = build_job(compose_config())
+    assert job.tire == PAPER_205_55R16
