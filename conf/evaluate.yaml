@@ -5,6 +5,7 @@ defaults:
   - paths: default
   - data: default
   - split: wear_levels
+  - metrics: default
   - logger: mlflow
 
 task_name: evaluate
@@ -14,9 +15,6 @@ torch_threads: 2
 run_dirs: ???
 # Also write the report to this directory (e.g. runs/latest); null: only the run directory.
 latest_dir: null
-evaluate:
-  slip_bins: [-1.0, -0.05, -0.02, -0.005, 0.005, 0.02, 0.05, 1.0]
-  load_bins_N: [0.0, 3000.0, 4000.0, 5000.0, 6000.0, 1.0e9]
 
 hydra:
   run:

@@ -1,4 +1,4 @@
-# Export the trained models for deployment (learn/export.py):
+# Export the trained models for deployment (learn/deploy/export.py):
 #   python scripts/export.py                       # runs/latest -> runs/latest/export
 #   python scripts/export.py run_dir=runs/train/runs/<stamp>_cnn registry.enabled=false
 # run_dir: the main job's runs/latest (runs.json) or one training run dir (model/cnn.pt).
@@ -22,7 +22,7 @@ registry:
   enabled: true
   name: treadwear-cnn
   # MLflow's embedded sqlite store in the project root (tracking and registry in one db).
-  tracking_uri: sqlite:///mlflow.db
+  tracking_uri: null   # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db (learn/tracking.py)
 
 hydra:
   run:

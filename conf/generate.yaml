@@ -26,7 +26,7 @@ progress: true
 mlflow:
   enabled: true
   # MLflow 3's embedded default store; relative to the working directory (the project root).
-  tracking_uri: sqlite:///mlflow.db
+  tracking_uri: null   # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db (learn/tracking.py)
   experiment: dataset-generation
   # Artifact root for a *new* experiment (null: MLflow's default, ./mlruns).
   artifact_location: null

@@ -5,6 +5,7 @@ defaults:
   - paths: default
   - data: default
   - split: wear_levels
+  - metrics: default
   - model: cnn
   - callbacks: default
   - trainer: default
@@ -18,9 +19,6 @@ torch_threads: 2
 # The metric a sweeper minimises: a VALIDATION metric (training levels), never a held-out one.
 optimized_metric: val/tread_depth_rmse_mm
 
-evaluate:
-  slip_bins: [-1.0, -0.05, -0.02, -0.005, 0.005, 0.02, 0.05, 1.0]
-  load_bins_N: [0.0, 3000.0, 4000.0, 5000.0, 6000.0, 1.0e9]
 
 hydra:
   run:

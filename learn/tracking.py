@@ -1,9 +1,18 @@
-"""MLflow helpers: one run per trained model, on the embedded sqlite store by default.
+"""Everything MLflow: the tracking URI, experiments, runs, dataset lineage, models, registry.
 
-:func:`mlflow_run` opens the run (tracking URI passed explicitly, never the ``./mlruns`` file
-store), logs the whole composed config as flattened params plus the YAML file, and links the
-dataset as a run input. The CNN's per-epoch metrics come through Lightning's ``MLFlowLogger``
-attached to the same run (:func:`lightning_logger`).
+One tracking store for the whole project. The URI is, in this order: the config's
+``tracking_uri``, the ``MLFLOW_TRACKING_URI`` environment variable (MLflow's own convention),
+or :data:`DEFAULT_TRACKING_URI` (MLflow 3's embedded sqlite store in the working directory);
+relative sqlite and file paths are made absolute, since runs may change directories.
+
+Lineage: a generation run logs its dataset as an MLflow dataset input named after the dataset
+directory with the manifest's content digest; a training run logs the same dataset (same name
+and digest) so MLflow links it back to the generation run. A training run logs the composed
+config (flattened params and the YAML file), per-epoch metrics (Lightning's ``MLFlowLogger``
+attached to the same run), the report and the model with its signature. Export registers the
+ONNX file under a model name.
+
+mlflow is imported inside the functions: importing this module costs nothing.
 """
 
 from __future__ import annotations
@@ -11,18 +20,25 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import warnings
 from pathlib import Path
 
-import mlflow
-from omegaconf import DictConfig, OmegaConf
+import numpy as np
 
-__all__ = ["mlflow_run", "flatten", "log_dataset_input", "lightning_logger", "resolve_uri"]
+from .io import atomic_write, flatten
 
+__all__ = ["DEFAULT_TRACKING_URI", "tracking_uri", "experiment_id", "mlflow_run", "params",
+           "lightning_logger", "mlflow_dataset", "log_dataset_input", "log_generation",
+           "log_metrics", "log_model", "register_onnx"]
+
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 _MAX_PARAM_CHARS = 6000  # MLflow's limit on a param value
 
 
-def resolve_uri(uri: str) -> str:
-    """``sqlite:///relative.db`` and relative paths are made absolute (runs may change dirs)."""
+def tracking_uri(configured: str | None = None) -> str:
+    """The tracking URI to use (see module doc), made absolute where it is a local path."""
+    uri = configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    uri = str(uri)
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
         return "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
     if uri.startswith("file:") or "://" in uri:
@@ -30,63 +46,212 @@ def resolve_uri(uri: str) -> str:
     return Path(uri).resolve().as_uri()
 
 
-def flatten(cfg, prefix="") -> dict:
-    """Nested mapping -> {"a.b.c": value} with values as strings of at most 6000 characters."""
+def experiment_id(name: str, artifact_location: str | None = None) -> str:
+    """Id of experiment ``name`` in the current store, created (with ``artifact_location``) if new."""
+    import mlflow
+
+    experiment = mlflow.get_experiment_by_name(name)
+    if experiment is not None:
+        return experiment.experiment_id
+    location = Path(artifact_location).resolve().as_uri() if artifact_location else None
+    return mlflow.create_experiment(name, artifact_location=location)
+
+
+def params(cfg) -> dict:
+    """Nested config -> ``{"a.b.c": str}`` with values of at most 6000 characters (MLflow's limit)."""
+    from omegaconf import DictConfig, OmegaConf
+
     if isinstance(cfg, DictConfig):
         cfg = OmegaConf.to_container(cfg, resolve=True)
-    out = {}
-    for key, value in cfg.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(flatten(value, name + "."))
-        else:
-            text = json.dumps(value) if isinstance(value, (list, tuple)) else str(value)
-            out[name] = text[:_MAX_PARAM_CHARS]
-    return out
-
-
-def log_dataset_input(dataset, path, name="strain_traces", context="training"):
-    """Link the dataset (labels as the MLflow dataset, the directory as source) to the run."""
-    if hasattr(dataset, "mlflow_dataset"):  # same name + digest as the generation run
-        ds = dataset.mlflow_dataset()
-    else:
-        table = dataset.labels.select_dtypes(include=["number", "bool"])
-        ds = mlflow.data.from_pandas(table, source=str(Path(path).resolve()), name=name)
-    mlflow.log_input(ds, context=context)
-    manifest = Path(path) / "manifest.json"
-    if manifest.exists():
-        mlflow.log_artifact(str(manifest), artifact_path="dataset")
+    return {k: (json.dumps(v) if isinstance(v, (list, tuple)) else str(v))[:_MAX_PARAM_CHARS]
+            for k, v in flatten(cfg).items()}
 
 
 @contextlib.contextmanager
-def mlflow_run(cfg: DictConfig, run_dir: Path):
-    """Start an MLflow run for ``cfg`` (``logger.mlflow`` section), log params and config."""
+def _quiet():
+    """Hide MLflow's "source can be interpreted in multiple ways" and integer-schema hints."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=UserWarning, module=r"mlflow\..*")
+        yield
+
+
+@contextlib.contextmanager
+def mlflow_run(cfg, run_dir: Path, *, run_name: str, tags: dict):
+    """Start a run for a Hydra app config ``cfg`` (``logger.mlflow`` section); log params and config."""
+    import mlflow
+    from omegaconf import OmegaConf
+
     lcfg = cfg.logger.mlflow
-    uri = resolve_uri(lcfg.tracking_uri)
-    mlflow.set_tracking_uri(uri)
-    artifact_location = lcfg.get("artifact_location")
-    if mlflow.get_experiment_by_name(lcfg.experiment_name) is None:
-        mlflow.create_experiment(
-            lcfg.experiment_name,
-            artifact_location=Path(artifact_location).resolve().as_uri() if artifact_location else None)
+    mlflow.set_tracking_uri(tracking_uri(lcfg.get("tracking_uri")))
+    experiment_id(lcfg.experiment_name, lcfg.get("artifact_location"))
     mlflow.set_experiment(lcfg.experiment_name)
-    run_name = lcfg.get("run_name") or f"{cfg.model.name}-{cfg.split.name}"
-    with mlflow.start_run(run_name=run_name, tags={"model": cfg.model.name,
-                                                    "family": cfg.model.family,
-                                                    "run_dir": str(run_dir)}) as run:
-        mlflow.log_params(flatten(cfg))
-        cfg_path = Path(run_dir) / "config.yaml"
-        tmp = cfg_path.with_suffix(".yaml.tmp")
-        tmp.write_text(OmegaConf.to_yaml(cfg, resolve=True))
-        os.replace(tmp, cfg_path)
-        mlflow.log_artifact(str(cfg_path))
+    with mlflow.start_run(run_name=lcfg.get("run_name") or run_name,
+                          tags={**tags, "run_dir": str(run_dir)}) as run:
+        mlflow.log_params(params({k: v for k, v in cfg.items() if k != "hydra"}))
+        with atomic_write(Path(run_dir) / "config.yaml") as tmp:
+            tmp.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        mlflow.log_artifact(str(Path(run_dir) / "config.yaml"))
         yield run
 
 
-def lightning_logger(cfg: DictConfig, run):
+def lightning_logger(cfg, run):
     """Lightning ``MLFlowLogger`` writing into the already-open ``run``."""
     from lightning.pytorch.loggers import MLFlowLogger
 
     return MLFlowLogger(experiment_name=cfg.logger.mlflow.experiment_name,
-                        tracking_uri=resolve_uri(cfg.logger.mlflow.tracking_uri),
+                        tracking_uri=tracking_uri(cfg.logger.mlflow.get("tracking_uri")),
                         run_id=run.info.run_id, log_model=False)
+
+
+def mlflow_dataset(path: Path, labels, manifest: dict):
+    """A :class:`mlflow.data.pandas_dataset.PandasDataset` of the labels (target ``wear_mm``).
+
+    The digest is the first 32 hex digits of the manifest's ``dataset_sha256`` (strain and
+    labels), so two runs that used the same bytes log the same dataset.
+    """
+    import mlflow.data
+
+    frame = labels.copy()
+    if "regime" in frame:
+        frame["regime"] = frame["regime"].astype(str)
+    with _quiet():
+        return mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
+                                       name=manifest["name"], digest=manifest["dataset_sha256"][:32])
+
+
+def log_dataset_input(dataset, context: str = "training") -> None:
+    """Link a :class:`learn.dataset.StrainDataset` (and its manifest) to the active run."""
+    import mlflow
+
+    with _quiet():
+        mlflow.log_input(mlflow_dataset(dataset.path, dataset.labels, dataset.manifest), context=context)
+    manifest = Path(dataset.path) / "manifest.json"
+    if manifest.exists():
+        mlflow.log_artifact(str(manifest), artifact_path="dataset")
+
+
+def log_metrics(metrics: dict) -> None:
+    """Log finite numbers of ``{set: {metric: value, "by_wear_mm": [...]}}`` as ``set/metric``."""
+    import mlflow
+
+    flat = {}
+    for set_name, m in metrics.items():
+        for k, v in m.items():
+            if isinstance(v, (int, float)) and np.isfinite(v):
+                flat[f"{set_name}/{k}"] = float(v)
+        for row in m.get("by_wear_mm", []):
+            flat[f"{set_name}/wear_{row['bin']}mm/tread_depth_rmse_mm"] = row["tread_depth_rmse_mm"]
+            flat[f"{set_name}/wear_{row['bin']}mm/load_rmse_pct"] = row["load_rmse_pct"]
+    mlflow.log_metrics(flat)
+
+
+def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacard: Path,
+                   summary: dict, write_manifest) -> str:
+    """Log one generation run; calls ``write_manifest(manifest)`` inside it. Returns the run id.
+
+    ``cfg`` is the generation config's ``mlflow`` section: ``tracking_uri`` (see
+    :func:`tracking_uri`), ``experiment`` and optional ``artifact_location`` for a new experiment.
+    """
+    import mlflow
+
+    uri = tracking_uri(cfg.get("tracking_uri"))
+    mlflow.set_tracking_uri(uri)
+    exp = experiment_id(cfg.get("experiment") or "dataset-generation", cfg.get("artifact_location"))
+    out = Path(job.out_dir)
+    with mlflow.start_run(experiment_id=exp, run_name=f"generate-{manifest['name']}") as run:
+        mlflow.log_params({k: str(v)[:500] for k, v in flatten(job.data_config).items()})
+        metrics = {"n_traces": job.n_traces, "n_shards": job.n_shards,
+                   "traces_generated": summary["generated"], "generation_s": summary["seconds"]}
+        if summary.get("traces_per_s"):
+            metrics["traces_per_s"] = summary["traces_per_s"]
+        metrics.update({f"traces_wear_{w}mm": c for w, c in manifest["counts_per_wear_level"].items()})
+        mlflow.log_metrics(metrics)
+        mlflow.set_tags({"dataset.path": str(out.resolve()), "dataset.sha256": manifest["dataset_sha256"],
+                         "dataset.plan_hash": job.plan_hash,
+                         "git_commit": str(manifest["generator"].get("git_commit"))})
+        with _quiet():
+            mlflow.log_input(mlflow_dataset(out, labels, manifest), context="generation")
+        mlflow.log_artifact(str(figure), artifact_path="figures")
+        mlflow.log_artifact(str(datacard))
+        manifest["mlflow"] = {"tracking_uri": uri, "experiment_id": exp, "run_id": run.info.run_id}
+        write_manifest(manifest)
+        mlflow.log_artifact(str(out / "manifest.json"))
+    return run.info.run_id
+
+
+def log_model(family: str, model, inputs, outputs, *, pip_requirements: list[str]) -> None:
+    """Log a trained model to the active run as ``model`` with a signature from an example.
+
+    ``family`` ``cnn``: ``model`` is a torch module taking the packed input array ``inputs``;
+    ``features``: a scikit-learn estimator (stored with skops) taking the feature frame ``inputs``.
+    """
+    from mlflow.models import infer_signature
+
+    signature = infer_signature(inputs, outputs)
+    example = inputs[:2]
+    if family == "cnn":
+        import mlflow.pytorch
+
+        mlflow.pytorch.log_model(model, name="model", signature=signature, input_example=example,
+                                 pip_requirements=pip_requirements)
+        return
+    import mlflow.sklearn
+    import skops.io as sio
+
+    trusted = [u for u in sio.get_untrusted_types(data=sio.dumps(model))
+               if u.split(".")[0] in ("sklearn", "numpy", "scipy")]
+    mlflow.sklearn.log_model(model, name="model", signature=signature, input_example=example,
+                             serialization_format="skops", pip_requirements=pip_requirements,
+                             skops_trusted_types=trusted)
+
+
+def register_onnx(onnx_path, card: dict, *, name: str, uri: str | None = None,
+                  experiment: str = "treadwear-export", example: dict | None = None) -> dict:
+    """Log an ONNX file as an MLflow model (``mlflow.onnx``) and register it under ``name``.
+
+    The signature is inferred from ``example`` (``{input name: array}``, a few traces) and the
+    ONNX Runtime outputs on it; the card is logged next to the model. The run is the training
+    run ``card["mlflow_run_id"]`` when it exists in this tracking store (the model version then
+    links to its training metrics), else a new run in ``experiment`` tagged with it.
+
+    Returns ``{"name", "version", "model_uri", "run_id", "tracking_uri"}``; load it back with
+    ``mlflow.pyfunc.load_model(f"models:/{name}/{version}")``.
+    """
+    import mlflow
+    import mlflow.onnx
+    import onnx
+    import onnxruntime as ort
+    from mlflow.models import infer_signature
+
+    if not name or not str(name).strip():
+        raise ValueError("registry.name must be a non-empty model name")
+    if example is None:
+        raise ValueError("register_onnx needs an input example {input name: array}")
+    uri = tracking_uri(uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_registry_uri(uri)
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    feeds = {k: np.asarray(v, np.float32) for k, v in example.items()}
+    outs = dict(zip([o.name for o in sess.get_outputs()], sess.run(None, feeds)))
+    signature = infer_signature(feeds, outs)
+    run_id = card.get("mlflow_run_id")
+    client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
+    resume = None
+    if run_id:
+        try:
+            resume = client.get_run(run_id).info.run_id
+        except Exception:  # the training run lives in another store
+            resume = None
+    if resume is None:
+        mlflow.set_experiment(experiment)
+    with mlflow.start_run(run_id=resume, run_name=None if resume else f"export-{name}",
+                          tags=None if resume else {"task": "export",
+                                                    "training_run_id": str(run_id)}) as run:
+        info = mlflow.onnx.log_model(onnx.load(str(onnx_path)), name="onnx_model",
+                                     signature=signature, input_example=feeds,
+                                     registered_model_name=name,
+                                     onnx_execution_providers=["CPUExecutionProvider"])
+        mlflow.log_dict(card, "onnx_model_card/card.json")
+        version = info.registered_model_version
+    return {"name": name, "version": int(version), "model_uri": f"models:/{name}/{version}",
+            "run_id": run.info.run_id, "tracking_uri": uri}

@@ -3,7 +3,7 @@
     python scripts/bench_generate.py                      # 100,000 traces, all cores
     python scripts/bench_generate.py --n-traces 20000 --workers 1 sensor=sampled_10kHz
 
-Runs the real pipeline (``learn.generation.run`` on ``conf/generate.yaml``, MLflow off) into a
+Runs the real pipeline (``learn.dataset.generate.run`` on ``conf/generate.yaml``, MLflow off) into a
 temporary directory and prints traces/s for the shard phase and end to end (with the combined
 labels, data card, figure and manifest). Extra arguments are Hydra overrides.
 """
@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from learn.generation import compose_config, run
+from learn.dataset.generate import compose_config, run
 
 
 def main() -> None:

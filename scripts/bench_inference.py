@@ -25,9 +25,9 @@ import numpy as np
 def _build_default(out_dir: Path) -> Path:
     from omegaconf import OmegaConf
 
-    from learn.cnn import StrainCNN
-    from learn.data import CONF_DIR
-    from learn.export import export_cnn_onnx, quantize_onnx
+    from learn.config import CONF_DIR
+    from learn.deploy.export import export_cnn_onnx, quantize_onnx
+    from learn.models.cnn import StrainCNN
 
     cfg = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "cnn.yaml").net)
     cfg.pop("_target_", None)

@@ -8,8 +8,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from learn.data import CONF_DIR
-from learn.pipeline import evaluate
+from learn.config import CONF_DIR
+from learn.experiment.evaluate import evaluate
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")

@@ -1,4 +1,4 @@
-"""Export the trained models for deployment (conf/export.yaml, learn/export.py).
+"""Export the trained models for deployment (conf/export.yaml, learn/deploy/export_run.py).
 
     python scripts/export.py                                  # runs/latest -> runs/latest/export
     python scripts/export.py run_dir=runs/train/runs/<stamp>_cnn registry.enabled=false
@@ -17,7 +17,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from learn.data import CONF_DIR
+from learn.config import CONF_DIR
 
 
 def _check(cfg: DictConfig) -> None:
@@ -42,7 +42,7 @@ def _check(cfg: DictConfig) -> None:
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="export")
 def main(cfg: DictConfig) -> None:
     _check(cfg)
-    from learn.export import export_run
+    from learn.deploy.export_run import export_run
 
     registry = ({"name": cfg.registry.name, "tracking_uri": cfg.registry.tracking_uri}
                 if cfg.registry.enabled else None)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from learn.data import CONF_DIR
-from learn.generation import run
+from learn.config import CONF_DIR
+from learn.dataset.generate import run
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="generate", version_base="1.3")

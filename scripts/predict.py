@@ -1,4 +1,4 @@
-"""Predict tread depth [mm] and load [N] from strain traces (conf/predict.yaml, learn/predict.py).
+"""Predict tread depth [mm] and load [N] from strain traces (conf/predict.yaml, learn/deploy/runtime.py).
 
     python scripts/predict.py model=runs/latest/export/cnn.onnx \
         input=runs/latest/export/heldout_sample.npz output=runs/latest/export/predictions.csv
@@ -13,7 +13,6 @@ print ``warning:`` lines (the predictions are still written).
 
 from __future__ import annotations
 
-import os
 import sys
 import warnings
 from pathlib import Path
@@ -22,7 +21,7 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from learn.data import CONF_DIR
+from learn.config import CONF_DIR
 
 # conf/ has a `model` config group (training), which would swallow `model=PATH`; so the app
 # takes conf/predict.yaml through the ConfigStore, outside conf/'s search path.
@@ -30,15 +29,9 @@ ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / 
 
 
 def run(cfg: DictConfig) -> int:
-    from learn.predict import (
-        MODEL_SUFFIXES,
-        OutOfRangeWarning,
-        PredictInputError,
-        load_model,
-        predict_frame,
-        read_inputs,
-        validate_inputs,
-    )
+    from learn.deploy.inputs import OutOfRangeWarning, PredictInputError, read_inputs, validate_inputs
+    from learn.deploy.runtime import MODEL_SUFFIXES, load_model, predict_frame
+    from learn.io import atomic_write
 
     try:
         model_path, out = Path(cfg.model), Path(cfg.output)
@@ -62,9 +55,8 @@ def run(cfg: DictConfig) -> int:
         return 2
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    tmp = out.with_name(f".{out.name}.tmp")
-    frame.to_csv(tmp, index=False, float_format="%.6g")
-    os.replace(tmp, out)
+    with atomic_write(out) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.6g")
     units = {"tread_depth_mm": "mm", "load_N": "N"}
     print(f"{len(frame)} trace(s) -> {out} ({model.kind} model, "
           f"{'with' if 'tread_depth_std_mm' in frame else 'without'} uncertainty)")

@@ -35,20 +35,24 @@ def main(argv=None) -> int:
     ap.add_argument("--data-dir", default="data/strain-default", help="dataset directory")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     ap.add_argument("--out", default="runs", help="root of runs/main and runs/latest")
-    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
+    ap.add_argument("--tracking-uri", default=None,
+                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)")
     ap.add_argument("--generate", nargs="*", default=[], help="extra scripts/generate.py overrides")
     ap.add_argument("--train", nargs="*", default=[], help="extra scripts/train.py overrides")
     args = ap.parse_args(argv)
 
+    from learn.tracking import tracking_uri
+
+    uri = tracking_uri(args.tracking_uri)
     py = sys.executable
     data = Path(args.data_dir)
     t0 = time.perf_counter()
     if not (ROOT / data / "manifest.json").exists() and not (data / "manifest.json").exists():
         _run([py, "scripts/generate.py", f"out_dir={data}", "progress=false",
-              f"mlflow.tracking_uri={args.tracking_uri}", *args.generate])
+              f"mlflow.tracking_uri={uri}", *args.generate])
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
-    common = [f"data.path={data}", f"logger.mlflow.tracking_uri={args.tracking_uri}",
+    common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
               "experiment=default"]
     run_dirs = []
     for name in args.models:
@@ -58,11 +62,11 @@ def main(argv=None) -> int:
         run_dirs.append(str(run_dir))
     _run([py, "scripts/evaluate.py", f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
-          f"data.path={data}", f"logger.mlflow.tracking_uri={args.tracking_uri}"])
+          f"data.path={data}", f"logger.mlflow.tracking_uri={uri}"])
     print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
     print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
     print(f"run directories: {base}")
-    print(f"MLflow: mlflow ui --backend-store-uri {args.tracking_uri}  (experiment 'treadwear')")
+    print(f"MLflow: mlflow ui --backend-store-uri {uri}  (experiment 'treadwear')")
     return 0
 
 

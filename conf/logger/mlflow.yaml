@@ -1,5 +1,5 @@
 mlflow:
-  tracking_uri: sqlite:///mlflow.db   # MLflow 3's embedded default; passed explicitly everywhere
+  tracking_uri: null   # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db (learn/tracking.py)
   experiment_name: treadwear
   artifact_location: null             # null: MLflow's default for a new experiment
   run_name: null                      # null: <model>-<split>

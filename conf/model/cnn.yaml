@@ -1,7 +1,7 @@
 family: cnn
 name: cnn
 net:
-  _target_: learn.cnn.StrainCNN
+  _target_: learn.models.cnn.StrainCNN
   channels: [8, 16, 32, 32]   # conv blocks over the contact window, each halves the length
   kernel_size: 7
   hidden: 256
@@ -12,7 +12,7 @@ net:
   decimate: 2           # ... every 2nd sample (0.7 deg)
   gaussian_nll: false   # true: second head, a standard deviation per prediction (Gaussian NLL)
 module:
-  _target_: learn.cnn.WearCNN
+  _target_: learn.models.lightning_module.WearCNN
   optimizer:
     _target_: torch.optim.AdamW
     _partial_: true

@@ -1,7 +1,7 @@
 family: features
 name: gbt
 estimator:
-  _target_: learn.models.gbt
+  _target_: learn.models.estimators.gbt
   max_iter: 400
   learning_rate: 0.1
   max_leaf_nodes: 31

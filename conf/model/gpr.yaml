@@ -1,7 +1,7 @@
 family: features
 name: gpr
 estimator:
-  _target_: learn.models.gpr
+  _target_: learn.models.estimators.gpr
   length_scale: 3.0
   noise_level: 0.01
   n_restarts_optimizer: 0

@@ -1,7 +1,7 @@
 family: features
 name: ridge
 estimator:
-  _target_: learn.models.ridge
+  _target_: learn.models.estimators.ridge
   alpha: 1.0
   degree: 2
 max_train_traces: null        # seeded subsample of the training traces (null: all)

@@ -1,7 +1,7 @@
 family: features
 name: svr
 estimator:
-  _target_: learn.models.svr
+  _target_: learn.models.estimators.svr
   C: 10.0
   epsilon: 0.05
   gamma: scale

@@ -1,4 +1,4 @@
-# Strain-gauge sensor model (learn/sensor.py; reasoning in docs/dataset.md). Zero disables a term.
+# Strain-gauge sensor model (learn/dataset/sensor.py; reasoning in docs/dataset.md). Zero disables a term.
 noise_ue_rms: 5.0            # white noise: gauge + bridge amplifier + ADC in a rotating wheel
 gain_error_pct_rms: 1.0      # gauge-factor tolerance and bonding / strain-transfer spread
 offset_ue_rms: 20.0          # zero offset after bonding, mounting and thermal output

@@ -1,7 +1,7 @@
-# Whole wear levels held out (learn/splits.py). interpolation: inner levels never seen in
+# Whole wear levels held out (learn/experiment/splits.py). interpolation: inner levels never seen in
 # training; extrapolation: the most worn level. Validation (early stopping, checkpoint choice,
 # sweeps) = a stratified share of the remaining training levels.
-_target_: learn.splits.WearLevelSplit
+_target_: learn.experiment.splits.WearLevelSplit
 name: wear_levels
 heldout:
   interpolation: [1.5, 3.0, 4.5]

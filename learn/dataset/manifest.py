@@ -1,0 +1,85 @@
+"""Finishing a dataset: combined labels, example figure, data card, and the manifest (last).
+
+The manifest is written only when every shard is complete; it lists every file with its size
+and SHA-256, the config, the tyre, versions and units, so a dataset is complete exactly when
+``manifest.json`` exists and :func:`learn.dataset.storage.verify_dataset` finds nothing wrong.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import time
+
+import numpy as np
+import pandas as pd
+
+from ..io import atomic_write, is_temp_file, provenance, sha256_file, write_json
+from .job import PHYSICS_LABEL_UNITS, Job
+from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths, shard_record
+
+__all__ = ["finalize"]
+
+
+def finalize(job: Job, options: dict, summary: dict) -> dict:
+    """Combined labels, figure, data card and manifest (last); one MLflow run if enabled."""
+    from . import datacard
+    from .sampling import LABEL_UNITS
+    from .sensor import SENSOR_LABEL_UNITS
+
+    out = job.out_dir
+    records = [shard_record(out, i, job.plan_hash) for i in range(job.n_shards)]
+    missing = [i for i, r in enumerate(records) if r is None]
+    if missing:
+        raise RuntimeError(f"shards {missing} are not complete in {out}")
+    frames = []
+    for i in range(job.n_shards):
+        f = pd.read_parquet(shard_paths(out, i)["labels"])
+        f.insert(0, "row", np.arange(len(f), dtype=np.int64))
+        f.insert(0, "shard", np.full(len(f), i, dtype=np.int64))
+        frames.append(f)
+    labels = pd.concat(frames, ignore_index=True)
+    with atomic_write(out / LABELS) as tmp:
+        labels.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
+    for stale in out.iterdir():  # temporary files left by killed runs of this dataset
+        if is_temp_file(stale):
+            stale.unlink(missing_ok=True)
+    figure = datacard.example_figure(out, labels, job)
+    card = datacard.write_datacard(out, labels, job, figure, summary)
+    files = {LABELS: {"bytes": (out / LABELS).stat().st_size, "sha256": sha256_file(out / LABELS)}}
+    shards = [{"index": i, "n_traces": r["n_traces"], "files": r["files"]} for i, r in enumerate(records)]
+    all_files = {**files, **{k: v for s in shards for k, v in s["files"].items()}}
+    digest = hashlib.sha256("".join(f"{k}:{all_files[k]['sha256']};" for k in sorted(all_files)).encode())
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "name": out.resolve().name,
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "generator": provenance(),
+        "plan_hash": job.plan_hash,
+        "config": job.data_config,
+        "tire_parameters": dataclasses.asdict(job.tire),
+        "n_traces": job.n_traces, "n_shards": job.n_shards, "shard_size": job.shard_size,
+        "n_angles": job.n_angles, "dtype": "float32", "strain_unit": "strain [-]",
+        "phi": {"start_rad": -math.pi, "step_rad": 2 * math.pi / job.n_angles,
+                "convention": "fixed-frame angle from the contact centre; leading edge at phi < 0"},
+        "store_clean": job.store_clean,
+        "wear_levels_mm": list(job.plan.wear_levels_mm),
+        "counts_per_wear_level": {f"{w:g}": int(c) for w, c in
+                                  labels.groupby("wear_mm").size().items()},
+        "label_units": {**LABEL_UNITS, **{
+            "shard": "shard index [-]", "row": "row within the shard [-]"},
+            **PHYSICS_LABEL_UNITS, **SENSOR_LABEL_UNITS},
+        "shards": shards,
+        "files": files,
+        "dataset_sha256": digest.hexdigest(),
+        "throughput": {k: summary[k] for k in ("generated", "seconds", "traces_per_s")},
+    }
+    if options["mlflow"].get("enabled"):
+        from ..tracking import log_generation
+
+        log_generation(options["mlflow"], job, manifest, labels, figure, card, summary,
+                       lambda m: write_json(out / MANIFEST, m))
+    else:
+        write_json(out / MANIFEST, manifest)
+    return manifest

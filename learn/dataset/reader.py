@@ -1,0 +1,174 @@
+"""Reading generated strain-trace datasets (format: :mod:`learn.dataset.storage`, ``docs/dataset.md``).
+
+>>> ds = open_dataset("data/strain-default")        # doctest: +SKIP
+>>> ds.strain.shape, ds.strain.dtype                 # doctest: +SKIP
+((98304, 1024), dtype('float32'))
+>>> x = ds.strain[ds.labels.index[ds.labels.wear_mm == 3.0]]   # doctest: +SKIP
+
+``strain`` is memory-mapped shard by shard and opened lazily, so a :class:`StrainDataset` can be
+handed to DataLoader worker processes (it pickles as paths, never as data).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..io import read_json
+from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths
+
+__all__ = ["ShardedArray", "StrainDataset", "open_dataset"]
+
+
+class ShardedArray:
+    """Read-only 2-D array view over per-shard ``.npy`` files, memory-mapped on first access.
+
+    Supports ``len``, ``shape``, ``dtype``, ``np.asarray`` and indexing by an int, a slice,
+    an integer array or a boolean mask on the first axis, optionally followed by a column index
+    (``a[rows, cols]``). A slice within one shard returns a memory-mapped view without copying.
+    """
+
+    ndim = 2
+
+    def __init__(self, paths: list[Path], counts: list[int], n_columns: int, dtype=np.float32):
+        self._paths = [str(p) for p in paths]
+        self._offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self.shape = (int(self._offsets[-1]), int(n_columns))
+        self.dtype = np.dtype(dtype)
+        self._maps = None
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __repr__(self) -> str:
+        return f"ShardedArray(shape={self.shape}, dtype={self.dtype}, shards={len(self._paths)})"
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_maps"] = None  # reopened lazily in the receiving process
+        return state
+
+    @property
+    def shards(self) -> list[np.memmap]:
+        """The per-shard memory maps (n_i, n_columns)."""
+        if self._maps is None:
+            self._maps = [np.load(p, mmap_mode="r") for p in self._paths]
+        return self._maps
+
+    def __array__(self, dtype=None, copy=None):
+        out = self[:]
+        return np.asarray(out, dtype=dtype)
+
+    def __getitem__(self, key):
+        cols = ()
+        if isinstance(key, tuple):
+            key, cols = key[0], key[1:]
+        maps, n = self.shards, self.shape[0]
+        if isinstance(key, (int, np.integer)):
+            i = int(key) + n if key < 0 else int(key)
+            if not 0 <= i < n:
+                raise IndexError(f"row {key} out of range for {n} traces")
+            s = int(np.searchsorted(self._offsets, i, side="right") - 1)
+            return maps[s][(i - self._offsets[s], *cols)]
+        if isinstance(key, slice):
+            start, stop, step = key.indices(n)
+            s = int(np.searchsorted(self._offsets, start, side="right") - 1) if start < n else 0
+            if step == 1 and start < stop and stop <= self._offsets[s + 1]:
+                off = self._offsets[s]
+                return maps[s][(slice(start - off, stop - off), *cols)]
+            rows = np.arange(start, stop, step)
+        else:
+            rows = np.asarray(key)
+            if rows.dtype == bool:
+                if rows.shape != (n,):
+                    raise IndexError(f"boolean mask must have shape ({n},), got {rows.shape}")
+                rows = np.flatnonzero(rows)
+            elif not np.issubdtype(rows.dtype, np.integer):
+                raise IndexError(f"rows must be int, slice, integer array or mask, got {rows.dtype}")
+            rows = np.where(rows < 0, rows + n, rows)
+            if rows.size and (rows.min() < 0 or rows.max() >= n):
+                raise IndexError(f"row index out of range for {n} traces")
+        shard = np.searchsorted(self._offsets, rows, side="right") - 1
+        probe = maps[0][(slice(0, 1), *cols)] if maps else np.empty((1, self.shape[1]), self.dtype)
+        out = np.empty((rows.size, *probe.shape[1:]), dtype=self.dtype)
+        for s in np.unique(shard):
+            sel = shard == s
+            out[sel] = maps[s][(rows[sel] - self._offsets[s], *cols)]
+        return out
+
+
+@dataclass
+class StrainDataset:
+    """A generated dataset.
+
+    Attributes
+    ----------
+    path : Path
+        Dataset directory.
+    strain : ShardedArray
+        Measured liner strain (N, n_angles) float32 [-], memory-mapped.
+    phi : ndarray (n_angles,)
+        Angle of each column from the contact centre, from -pi [rad].
+    labels : pandas.DataFrame
+        N rows in strain order: ``wear_mm``, ``tread_depth_mm``, ``load_N``, ``pressure_kPa``,
+        ``speed_kmh``, ``slip_ratio`` and every other drawn value (``manifest['label_units']``).
+    manifest : dict
+        Contents of ``manifest.json``.
+    clean : ShardedArray or None
+        Clean strain (before the sensor model) when the dataset stores it.
+    """
+
+    path: Path
+    strain: ShardedArray
+    phi: np.ndarray
+    labels: pd.DataFrame
+    manifest: dict
+    clean: ShardedArray | None = None
+
+    def __len__(self) -> int:
+        return len(self.strain)
+
+    @property
+    def wear_levels_mm(self) -> list[float]:
+        """The dataset's discrete wear levels [mm]."""
+        return list(self.manifest["wear_levels_mm"])
+
+
+def open_dataset(path) -> StrainDataset:
+    """Open a complete dataset directory (one with ``manifest.json``).
+
+    Parameters
+    ----------
+    path : str or Path
+        Dataset directory written by ``scripts/generate.py``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the directory has no manifest (generation not finished).
+    ValueError
+        If the format version is unknown or the labels do not match the strain rows.
+    """
+    path = Path(path)
+    if not (path / MANIFEST).is_file():
+        raise FileNotFoundError(
+            f"{path} is not a complete dataset (no {MANIFEST}); run or re-run scripts/generate.py"
+        )
+    manifest = read_json(path / MANIFEST)
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"{path}: format_version {manifest.get('format_version')!r} is not "
+                         f"supported (expected {FORMAT_VERSION})")
+    counts = [s["n_traces"] for s in manifest["shards"]]
+    k = manifest["n_angles"]
+    strain = ShardedArray([shard_paths(path, s["index"])["strain"] for s in manifest["shards"]], counts, k)
+    clean = None
+    if manifest.get("store_clean"):
+        clean = ShardedArray([shard_paths(path, s["index"])["clean"] for s in manifest["shards"]], counts, k)
+    labels = pd.read_parquet(path / LABELS)
+    if len(labels) != len(strain):
+        raise ValueError(f"{path}: {len(labels)} label rows for {len(strain)} strain rows")
+    phi = manifest["phi"]["start_rad"] + manifest["phi"]["step_rad"] * np.arange(k)
+    return StrainDataset(path, strain, phi, labels, manifest, clean)

@@ -1,0 +1,259 @@
+"""Sampling plan: which operating points, tyres and wear levels a dataset covers.
+
+One row per trace. Wear takes discrete levels (default 0 to 6 mm every 0.5 mm, the paper's
+range) so that whole levels can be held out. Everything else is continuous and drawn from one
+scrambled Sobol' sequence (:class:`scipy.stats.qmc.Sobol`) that runs through the whole dataset:
+trace ``i`` is point ``i`` of the sequence, whatever shard or worker computes it. A shard of
+2^m traces starting at a multiple of 2^m is then itself a balanced (t, m, s)-net, so every shard
+covers the whole design space evenly. ``design: random`` uses independent uniforms instead.
+
+Every drawn value is returned as a label column; :data:`LABEL_UNITS` lists them with units.
+``docs/dataset.md`` gives the defaults and their reasoning.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import qmc
+
+from physics import TireParameters, simulate_batch
+from physics.contact import unitire_coefficients
+
+from ..config import ConfigError, check_keys, number, value_range
+
+__all__ = ["SamplingPlan", "LABEL_UNITS", "physics_inputs"]
+
+#: Order of the design dimensions; fixed, so that a dataset never depends on dict order.
+DIMENSIONS = (
+    "wear", "load_N", "pressure_kPa", "speed_kmh", "regime", "slip_ratio", "mu_s",
+    "mu_d_over_mu_s", "unitire_n", "unitire_lambda", "unitire_skew", "zeta",
+    "k_w", "k_v", "E", "k_x",
+)
+#: Tyre-to-tyre stiffness variation: config key -> (TireParameters field, label column).
+STIFFNESS = {"k_w": "k_w_N_m2", "k_v": "k_v_N_m2", "E": "E_Pa", "k_x": "k_x_N_m2"}
+REGIMES = ("cruising", "accelerating", "braking")
+_RANGES = ("load_N", "pressure_kPa", "speed_kmh", "mu_s", "mu_d_over_mu_s", "unitire_n",
+           "unitire_lambda", "unitire_skew", "zeta")
+
+#: Label columns drawn by the plan, with their units.
+LABEL_UNITS = {
+    "trace_id": "index of the trace in the dataset [-]",
+    "wear_level": "index into the plan's wear levels [-]",
+    "wear_mm": "tread wear [mm]",
+    "tread_depth_mm": "remaining tread thickness l - wear [mm]",
+    "load_N": "vertical wheel load [N]",
+    "pressure_kPa": "inflation pressure [kPa]",
+    "speed_kmh": "forward speed [km/h]",
+    "slip_ratio": "longitudinal slip ratio, > 0 driving, < 0 braking [-]",
+    "regime": "slip regime the trace was drawn from (cruising/accelerating/braking)",
+    "mu_s": "static friction coefficient [-]",
+    "mu_d": "sliding friction coefficient [-]",
+    "unitire_n": "Unitire uniformity factor [-]",
+    "unitire_lambda": "Unitire concave-convex factor [-]",
+    "unitire_skew": "Unitire skew Delta/a [-]",
+    "zeta": "modal damping ratio [-]",
+    "k_w_N_m2": "radial foundation stiffness [N/m^2]",
+    "k_v_N_m2": "tangential foundation stiffness [N/m^2]",
+    "E_Pa": "ring Young's modulus [Pa]",
+    "k_x_N_m2": "tread longitudinal stiffness [N/m^2]",
+}
+
+
+@dataclass(frozen=True)
+class SamplingPlan:
+    """Validated sampling plan; build it with :meth:`from_config`.
+
+    Attributes
+    ----------
+    design : {'sobol', 'random'}
+        Scrambled Sobol' sequence over the dataset, or independent uniforms per shard.
+    wear_levels_mm : tuple of float
+        Discrete wear levels [mm], ascending, each below the new tread thickness.
+    ranges : dict
+        ``name -> (min, max)`` for load [N], pressure [kPa], speed [km/h], friction mu_s [-],
+        mu_d / mu_s [-], Unitire factors [-] and damping ratio [-]; each drawn uniformly.
+    regimes : tuple of (name, weight, min, max)
+        Slip-ratio regimes [-]: a trace picks a regime with probability weight / sum(weights)
+        and then a slip ratio uniformly in [min, max].
+    stiffness_variation_pct : dict
+        ``field -> p``: the field is the tyre's value times a uniform factor in [1 - p/100,
+        1 + p/100] (tyre-to-tyre variation) [%].
+    """
+
+    design: str
+    wear_levels_mm: tuple
+    ranges: dict
+    regimes: tuple
+    stiffness_variation_pct: dict
+
+    @classmethod
+    def from_config(cls, cfg, tire: TireParameters, where: str = "sampling") -> SamplingPlan:
+        """Check a ``sampling`` config section against ``tire`` and build the plan.
+
+        Raises
+        ------
+        ConfigError
+            Naming the first bad key: unknown keys, min > max, a wear level at or above the
+            tread thickness, a slip ratio outside (-1, 1), Unitire factors that allow negative
+            pressure, or a load / pressure corner whose contact exceeds the model's limit.
+        """
+        check_keys(cfg, where, {"design", "wear_levels_mm", "slip_ratio",
+                                "stiffness_variation_pct", *_RANGES})
+        design = cfg["design"]
+        if design not in ("sobol", "random"):
+            raise ConfigError(f"{where}.design must be 'sobol' or 'random', got {design!r}")
+        levels = _wear_levels(cfg["wear_levels_mm"], f"{where}.wear_levels_mm", tire)
+        limits = {
+            "load_N": (0, math.inf, True), "pressure_kPa": (0, math.inf, True),
+            "speed_kmh": (0, 400, False), "mu_s": (0, 5, True), "mu_d_over_mu_s": (0, 1, True),
+            "unitire_n": (0.5, 20, False), "unitire_lambda": (-1, 10, True),
+            "unitire_skew": (-0.3, 0.3, False), "zeta": (0, 1, False),
+        }
+        ranges = {}
+        for key in _RANGES:
+            lo, hi, lo_open = limits[key]
+            ranges[key] = value_range(cfg[key], f"{where}.{key}", lo, hi, low_open=lo_open)
+        regimes = _regimes(cfg["slip_ratio"], f"{where}.slip_ratio")
+        var = cfg["stiffness_variation_pct"]
+        check_keys(var, f"{where}.stiffness_variation_pct", set(STIFFNESS))
+        variation = {k: number(var[k], f"{where}.stiffness_variation_pct.{k}", 0, 50, high_open=True)
+                     for k in STIFFNESS}
+        plan = cls(design, levels, ranges, regimes, variation)
+        plan._check_unitire(where)
+        plan._check_contact(tire, where)
+        return plan
+
+    @property
+    def n_dimensions(self) -> int:
+        """Number of design dimensions (columns of the unit hypercube) [-]."""
+        return len(DIMENSIONS)
+
+    def unit_points(self, seed: int, start: int, n: int, shard: int) -> np.ndarray:
+        """Design points ``start .. start + n - 1`` in the unit hypercube, shape (n, d).
+
+        ``sobol``: points of one scrambled sequence seeded by ``seed`` (identical for any
+        shard layout of the same traces). ``random``: uniforms from (seed, shard).
+        """
+        if self.design == "sobol":
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+            engine = qmc.Sobol(self.n_dimensions, scramble=True, seed=rng)
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*balance properties.*")
+                if start:
+                    engine.fast_forward(start)
+                return engine.random(n)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0, shard)))
+        return rng.random((n, self.n_dimensions))
+
+    def draw(self, tire: TireParameters, seed: int, start: int, n: int, shard: int) -> dict:
+        """Label columns (name -> array of length n) for traces ``start .. start + n - 1``."""
+        u = dict(zip(DIMENSIONS, self.unit_points(seed, start, n, shard).T, strict=True))
+        levels = np.asarray(self.wear_levels_mm)
+        level = np.minimum((u["wear"] * len(levels)).astype(np.int64), len(levels) - 1)
+        out = {"trace_id": np.arange(start, start + n, dtype=np.int64), "wear_level": level,
+               "wear_mm": levels[level], "tread_depth_mm": np.round(tire.l * 1e3 - levels[level], 9)}
+        for key in ("load_N", "pressure_kPa", "speed_kmh"):
+            out[key] = self._uniform(key, u[key])
+        weights = np.array([w for _, w, _, _ in self.regimes])
+        edges = np.cumsum(weights) / weights.sum()
+        regime = np.minimum(np.searchsorted(edges, u["regime"], side="right"), len(weights) - 1)
+        lo = np.array([r[2] for r in self.regimes])[regime]
+        hi = np.array([r[3] for r in self.regimes])[regime]
+        out["slip_ratio"] = lo + u["slip_ratio"] * (hi - lo)
+        out["regime"] = np.array([r[0] for r in self.regimes], dtype=object)[regime]
+        out["mu_s"] = self._uniform("mu_s", u["mu_s"])
+        out["mu_d"] = out["mu_s"] * self._uniform("mu_d_over_mu_s", u["mu_d_over_mu_s"])
+        for key in ("unitire_n", "unitire_lambda", "unitire_skew", "zeta"):
+            out[key] = self._uniform(key, u[key])
+        for field, column in STIFFNESS.items():
+            p = self.stiffness_variation_pct[field] / 100.0
+            out[column] = getattr(tire, field) * (1.0 + p * (2.0 * u[field] - 1.0))
+        return out
+
+    def _uniform(self, key, u):
+        lo, hi = self.ranges[key]
+        return lo + u * (hi - lo)
+
+    def _check_unitire(self, where):
+        """|B| <= 1 over the whole (n, lambda, skew) box, else the pressure turns negative."""
+        grid = [np.linspace(*self.ranges[k], 9) for k in ("unitire_n", "unitire_lambda", "unitire_skew")]
+        n, lam, skew = np.meshgrid(*grid, indexing="ij")
+        _, B = unitire_coefficients(n, lam, skew)
+        if np.max(np.abs(B)) > 1.0:
+            raise ConfigError(
+                f"{where}.unitire_skew range {self.ranges['unitire_skew']} is too wide for "
+                f"{where}.unitire_n {self.ranges['unitire_n']} and {where}.unitire_lambda "
+                f"{self.ranges['unitire_lambda']}: the Unitire pressure would turn negative "
+                f"(|B| = {np.max(np.abs(B)):.3g} > 1); keep |skew| below about 0.15"
+            )
+
+    def _check_contact(self, tire, where):
+        """Simulate the softest corners (max load, min pressure) so that no shard fails later."""
+        soft = {f: getattr(tire, f) * (1 - self.stiffness_variation_pct[f] / 100) for f in ("k_w", "E")}
+        wear = np.array([self.wear_levels_mm[0], self.wear_levels_mm[-1]]) * 1e-3
+        try:
+            simulate_batch(tire, self.ranges["load_N"][1], self.ranges["pressure_kPa"][0] * 1e3,
+                           self.ranges["speed_kmh"][1] / 3.6, 0.0, wear, n_angles=256, **soft)
+        except ValueError as err:
+            raise ConfigError(
+                f"{where}.load_N.max = {self.ranges['load_N'][1]:g} N is too high for "
+                f"{where}.pressure_kPa.min = {self.ranges['pressure_kPa'][0]:g} kPa: {err}"
+            ) from None
+
+
+def _wear_levels(cfg, key, tire):
+    check_keys(cfg, key, {"min", "max", "step"}, {"values"})
+    l_mm = tire.l * 1e3
+    if cfg.get("values") is not None:
+        values = cfg["values"]
+        if not isinstance(values, (list, tuple)) or not values:
+            raise ConfigError(f"{key}.values must be a non-empty list of wear levels [mm] or null")
+        levels = [number(v, f"{key}.values[{i}]", 0) for i, v in enumerate(values)]
+        if len(set(levels)) != len(levels):
+            raise ConfigError(f"{key}.values must not repeat a level, got {levels}")
+        levels = sorted(levels)
+    else:
+        lo, hi = value_range({"min": cfg["min"], "max": cfg["max"]}, key, 0)
+        step = number(cfg["step"], f"{key}.step", 0, low_open=True)
+        count = int(math.floor((hi - lo) / step + 1e-9)) + 1
+        levels = [round(lo + i * step, 9) for i in range(count)]
+    if levels[-1] >= l_mm:
+        which = f"{key}.values" if cfg.get("values") is not None else f"{key}.max"
+        raise ConfigError(
+            f"{which}: wear level {levels[-1]:g} mm must be below the new tread thickness "
+            f"tire.l_m = {l_mm:g} mm"
+        )
+    return tuple(levels)
+
+
+def _regimes(cfg, key):
+    check_keys(cfg, key, set(REGIMES))
+    regimes = []
+    for name in REGIMES:
+        section = cfg[name]
+        check_keys(section, f"{key}.{name}", {"weight", "min", "max"})
+        weight = number(section["weight"], f"{key}.{name}.weight", 0)
+        lo, hi = value_range({"min": section["min"], "max": section["max"]}, f"{key}.{name}",
+                             -1, 1, low_open=True, high_open=True)
+        regimes.append((name, weight, lo, hi))
+    if sum(r[1] for r in regimes) <= 0:
+        raise ConfigError(f"{key}: at least one regime weight must be > 0")
+    return tuple(regimes)
+
+
+def physics_inputs(labels: dict) -> dict:
+    """Keyword arguments of :func:`physics.simulate_batch` (SI) from drawn label columns."""
+    out = {
+        "load_N": labels["load_N"], "pressure_Pa": labels["pressure_kPa"] * 1e3,
+        "speed_mps": labels["speed_kmh"] / 3.6, "slip_ratio": labels["slip_ratio"],
+        "wear_m": labels["wear_mm"] * 1e-3,
+    }
+    for key in ("mu_s", "mu_d", "unitire_n", "unitire_lambda", "unitire_skew", "zeta"):
+        out[key] = labels[key]
+    for field, column in STIFFNESS.items():
+        out[field] = labels[column]
+    return out

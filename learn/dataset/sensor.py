@@ -1,0 +1,200 @@
+"""Strain-gauge sensor model: what the liner gauge and its electronics add to a clean trace.
+
+For a clean liner strain eps(phi) on the fixed angle grid phi_j = -pi + 2 pi j / K [rad], each
+trace gets its own sensor (every trace is an independent tyre + sensor instance):
+
+    m(phi) = (1 + g) eps(phi + delta) + o + d ((phi + pi) / (2 pi) - 1/2) + noise
+
+with gain error g ~ N(0, gain_error_pct_rms/100), offset o ~ N(0, offset_ue_rms), drift d ~
+N(0, drift_ue_rms) (a linear baseline wander over the revolution, end to end), trigger jitter
+delta ~ N(0, trigger_jitter_deg_rms) (an error in the once-per-revolution angle reference) and
+white noise of ``noise_ue_rms``. Without ``sample_rate_Hz`` the noise is per grid point and the
+jitter is an exact (Fourier) shift of the band-limited trace. With ``sample_rate_Hz`` the gauge
+is sampled in time at that rate, from a random sampling phase, for the trace's wheel speed; the
+noise is per time sample, and the samples are resampled (periodic linear interpolation) onto the
+fixed angle grid, as a real angle-domain pipeline does.
+
+Strains are [-] inside; config values in microstrain (ue, 1e-6). ``docs/dataset.md`` gives the
+reasoning behind the defaults.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import ConfigError, check_keys, number
+
+__all__ = ["SensorModel", "SENSOR_LABEL_UNITS"]
+
+_UE = 1e-6
+_UPSAMPLE = 4  # band-limited upsampling of the clean trace before time-domain interpolation
+_BLOCK = 1024  # traces per block in the time-domain path (bounds memory)
+
+#: Label columns drawn by the sensor model, with their units.
+SENSOR_LABEL_UNITS = {
+    "sensor_gain": "gain factor 1 + g applied to the clean strain [-]",
+    "sensor_offset_ue": "additive offset [microstrain]",
+    "sensor_drift_ue": "baseline drift over the revolution, end to end [microstrain]",
+    "trigger_jitter_deg": "angle-reference error delta; the sample at phi sees phi + delta [deg]",
+    "sample_phase": "time-sampling phase in units of one sample period, 0 if not sampled [-]",
+}
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Validated sensor settings; build from config with :meth:`from_config`.
+
+    Attributes
+    ----------
+    noise_ue_rms : float
+        White measurement noise [microstrain RMS], >= 0.
+    gain_error_pct_rms : float
+        Standard deviation of the gain error [%], >= 0.
+    offset_ue_rms : float
+        Standard deviation of the offset [microstrain], >= 0.
+    drift_ue_rms : float
+        Standard deviation of the end-to-end baseline drift over one revolution [microstrain].
+    trigger_jitter_deg_rms : float
+        Standard deviation of the angle-reference error [deg], >= 0.
+    sample_rate_Hz : float or None
+        Time-domain sampling rate [Hz]; None samples directly on the angle grid.
+    """
+
+    noise_ue_rms: float = 0.0
+    gain_error_pct_rms: float = 0.0
+    offset_ue_rms: float = 0.0
+    drift_ue_rms: float = 0.0
+    trigger_jitter_deg_rms: float = 0.0
+    sample_rate_Hz: float | None = None
+
+    @classmethod
+    def from_config(cls, cfg, where: str = "sensor") -> SensorModel:
+        """Check a ``sensor`` config section; negative levels raise :class:`ConfigError`."""
+        keys = {"noise_ue_rms", "gain_error_pct_rms", "offset_ue_rms", "drift_ue_rms",
+                "trigger_jitter_deg_rms", "sample_rate_Hz"}
+        check_keys(cfg, where, keys)
+        values = {k: number(cfg[k], f"{where}.{k}", 0.0, 1e6 if k.endswith("ue_rms") else 90.0)
+                  for k in sorted(keys - {"sample_rate_Hz"})}
+        rate = cfg["sample_rate_Hz"]
+        if rate is not None:
+            rate = number(rate, f"{where}.sample_rate_Hz", 0.0, 1e8, low_open=True)
+        return cls(sample_rate_Hz=rate, **values)
+
+    def check_rate(self, max_revolution_Hz: float, min_revolution_Hz: float, n_modes: int,
+                   where: str = "sensor") -> None:
+        """Require Nyquist for the model's highest harmonic at the fastest wheel.
+
+        Parameters
+        ----------
+        max_revolution_Hz, min_revolution_Hz : float
+            Extreme wheel revolution frequencies of the plan [Hz].
+        n_modes : int
+            Highest harmonic in the ring's strain [-].
+        """
+        if self.sample_rate_Hz is None:
+            return
+        need = 2.0 * n_modes * max_revolution_Hz
+        if self.sample_rate_Hz < need:
+            raise ConfigError(
+                f"{where}.sample_rate_Hz = {self.sample_rate_Hz:g} Hz is below the Nyquist rate "
+                f"{need:.0f} Hz of harmonic {n_modes} at the plan's top speed"
+            )
+        if min_revolution_Hz <= 0 or self.sample_rate_Hz / min_revolution_Hz > 2e5:
+            raise ConfigError(
+                f"{where}.sample_rate_Hz needs sampling.speed_kmh.min > 0 and at most 200,000 "
+                "samples per revolution; raise sampling.speed_kmh.min"
+            )
+
+    def apply(self, clean: np.ndarray, omega_rad_s: np.ndarray, rng: np.random.Generator,
+              band_limit: int | None = None):
+        """Measured traces and the drawn sensor values.
+
+        Parameters
+        ----------
+        clean : ndarray (n, K)
+            Clean liner strain on the grid phi_j = -pi + 2 pi j / K [-].
+        omega_rad_s : ndarray (n,)
+            Wheel angular speed of each trace [rad/s] (used with ``sample_rate_Hz``).
+        rng : numpy.random.Generator
+            The only source of randomness; draws happen in a fixed order.
+        band_limit : int, optional
+            Highest harmonic present in ``clean`` (the ring model's n_modes) [-]; the Fourier
+            shift then skips the empty bins above it. None keeps every bin.
+
+        Returns
+        -------
+        measured : ndarray (n, K) float32
+            Measured strain [-].
+        labels : dict
+            The drawn values, columns of :data:`SENSOR_LABEL_UNITS`.
+        """
+        n, K = clean.shape
+        gain = 1.0 + rng.standard_normal(n) * (self.gain_error_pct_rms / 100.0)
+        offset = rng.standard_normal(n) * (self.offset_ue_rms * _UE)
+        drift = rng.standard_normal(n) * (self.drift_ue_rms * _UE)
+        jitter = rng.standard_normal(n) * math.radians(self.trigger_jitter_deg_rms)
+        phase = rng.random(n) if self.sample_rate_Hz is not None else np.zeros(n)
+        if self.sample_rate_Hz is None:
+            measured = self._on_grid(clean, gain, offset, drift, jitter, rng, band_limit)
+        else:
+            measured = np.empty((n, K), dtype=np.float32)
+            for s in range(0, n, _BLOCK):
+                sl = slice(s, min(s + _BLOCK, n))
+                measured[sl] = self._sampled(clean[sl], omega_rad_s[sl], gain[sl], offset[sl],
+                                             drift[sl], jitter[sl], phase[sl], rng)
+        labels = {
+            "sensor_gain": gain, "sensor_offset_ue": offset / _UE, "sensor_drift_ue": drift / _UE,
+            "trigger_jitter_deg": np.degrees(jitter), "sample_phase": phase,
+        }
+        return measured, labels
+
+    def _on_grid(self, clean, gain, offset, drift, jitter, rng, band_limit):
+        n, K = clean.shape
+        if self.trigger_jitter_deg_rms > 0:
+            # Exact shift of the band-limited trace; gain and offset ride on the coefficients.
+            bins = K // 2 + 1 if band_limit is None else min(band_limit + 1, K // 2 + 1)
+            X = np.fft.rfft(clean, axis=1)[:, :bins]
+            X *= gain[:, None] * np.exp(1j * np.outer(jitter, np.arange(bins)))
+            X[:, 0] += offset * K
+            x = np.fft.irfft(X, n=K, axis=1)
+        else:
+            x = clean * gain[:, None] + offset[:, None]
+        x += np.outer(drift, np.arange(K) / K - 0.5)
+        out = x.astype(np.float32)
+        if self.noise_ue_rms > 0:
+            noise = rng.standard_normal((n, K), dtype=np.float32)
+            noise *= np.float32(self.noise_ue_rms * _UE)
+            out += noise
+        return out
+
+    def _sampled(self, clean, omega, gain, offset, drift, jitter, phase, rng):
+        """Time-domain sampling at sample_rate_Hz, then resampling to the angle grid."""
+        n, K = clean.shape
+        step = omega / self.sample_rate_Hz  # angle per sample [rad]
+        per_rev = 2 * np.pi / step
+        # Sample k (k = -1, 0, 1, ...) sits at angle -pi + (phase + k) step; grid point j lies
+        # between samples k0 and k0 + 1 with k0 = floor((phi_j + pi) / step - phase).
+        pos = (2 * np.pi * np.arange(K) / K)[None, :] / step[:, None] - phase[:, None]
+        k0 = np.floor(pos).astype(np.int64)
+        frac = pos - k0
+        m = int(np.ceil(per_rev.max())) + 3
+        noise = rng.standard_normal((n, m)) * (self.noise_ue_rms * _UE)
+        fine = np.fft.irfft(np.fft.rfft(clean, axis=1), n=_UPSAMPLE * K, axis=1) * _UPSAMPLE
+        rows = np.arange(n)[:, None]
+
+        def sample(k):
+            # Measured value of sample k: the true angle is off by the trigger error.
+            theta = (phase[:, None] + k) * step[:, None] + jitter[:, None]  # from -pi [rad]
+            t = theta / (2 * np.pi) * (_UPSAMPLE * K)
+            i = np.floor(t).astype(np.int64)
+            f = t - i
+            i %= _UPSAMPLE * K
+            value = (1 - f) * fine[rows, i] + f * fine[rows, (i + 1) % (_UPSAMPLE * K)]
+            t_rev = (phase[:, None] + k) / per_rev[:, None]  # time since -pi [revolutions]
+            return (gain[:, None] * value + offset[:, None] + drift[:, None] * (t_rev - 0.5)
+                    + noise[rows, k + 1])
+
+        return ((1 - frac) * sample(k0) + frac * sample(k0 + 1)).astype(np.float32)

@@ -1,0 +1,1 @@
+"""Experiments: wear-level splits, the data module, fitting, training, evaluation, metrics, reports."""

@@ -1,0 +1,124 @@
+"""Evaluation of saved models (``scripts/evaluate.py``) and the main job (``scripts/run_all.py``).
+
+:func:`evaluate` reloads every model from its training run directory (``model/cnn.pt`` or
+``model/<name>.skops``), predicts the validation and held-out traces of the dataset, and writes
+one combined ``report.json`` / ``report.md`` (schema: :mod:`learn.report`) into its own run
+directory and, optionally, ``latest_dir`` (``runs/latest``) together with ``runs.json``, the
+paths of every run directory of the job.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+from hydra.utils import instantiate
+from omegaconf import DictConfig, ListConfig
+
+from .. import tracking
+from ..io import atomic_write
+from ..models.artifacts import JobDir, RunDir, load_predictor
+from .datamodule import open_checked
+from .metrics import prediction_frame, summarise
+from .report import summary_table, write_report
+from .train import run_dir_of
+
+__all__ = ["evaluate", "SHORTFALL_NOTES"]
+
+#: Where the models fall short and why (goes into report.md).
+SHORTFALL_NOTES = """\
+- In the paper's model wear acts on the liner strain mainly through the longitudinal stress
+  (the bristle moment of Eq. 57), so traces near zero slip (|kappa| < 0.005, `cruising`) carry
+  almost no wear information: the tread-depth error of every model is largest in the central
+  slip-ratio bin (see the breakdowns). A vehicle would average over a drive or use traces under
+  traction / braking.
+- `scripts/wear_information.py` bounds what any estimator can do with one trace of the default
+  data (Cramér-Rao, linearised physics, the dataset's nuisance spreads as priors): about
+  0.1-0.35 mm under traction or braking (|kappa| >= 0.005), 0.5-1.5 mm for |kappa| <= 0.003.
+  With 30 % of the traces cruising, a per-trace RMSE of 0.3 mm over all slip ratios is out of
+  reach on this data; the models are still 2-5x above the bound under slip.
+- The 1 % RMS gain error of the gauge scales the whole trace like a load change, and the
+  tyre-to-tyre stiffness spread (5-10 %) changes the footprint like wear does; both limit the
+  load and wear accuracy of single traces.
+- `extrapolation` (6.0 mm, beyond every training level) is systematically biased towards the
+  training range for the tree model (trees cannot extrapolate) and less so for the others.
+"""
+
+
+def _as_list(x):
+    if isinstance(x, (list, tuple, ListConfig)):
+        return [str(v) for v in x]
+    return [s for s in str(x).split(",") if s]
+
+
+def evaluate(cfg: DictConfig) -> dict:
+    """Combined held-out report of the runs in ``cfg.run_dirs``; returns the report dict."""
+    run_dirs = [Path(p) for p in _as_list(cfg.run_dirs)]
+    if not run_dirs:
+        raise ValueError("run_dirs must list at least one training run directory")
+    metas = {}
+    for d in run_dirs:
+        if not RunDir(d).is_finished:
+            raise ValueError(f"run_dirs entry {str(d)!r} is not a finished training run "
+                             "(no metrics.json)")
+        metas[d] = RunDir(d).read_metrics()
+    out_dir = run_dir_of(cfg)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ds = open_checked(cfg.data.path)
+    split = instantiate(cfg.split, _convert_="all")
+    idx = split.split(ds.labels["wear_mm"].to_numpy())
+    sets = {"val": idx.val, **idx.heldout}
+    report = {"heldout": {k: list(v) for k, v in idx.heldout_levels_mm.items()},
+              "train_levels_mm": list(idx.train_levels_mm),
+              "dataset": str(Path(cfg.data.path).resolve()), "models": {}, "runs": {}}
+    frames = []
+    for d in run_dirs:
+        meta = metas[d]
+        if meta["heldout"] != report["heldout"]:
+            raise ValueError(f"{d} was trained with held-out levels {meta['heldout']}, but this "
+                             f"evaluation holds out {report['heldout']}: its training saw levels "
+                             "this report would call held out")
+        name, _, predict = load_predictor(d)
+        name = meta.get("name", name)
+        per_set = {}
+        for set_name, ix in sets.items():
+            mean, std = predict(ds, ix)
+            frame = prediction_frame(ds.labels, ix, mean, std, set_name)
+            frame.insert(0, "model", name)
+            frames.append(frame)
+            per_set[set_name] = summarise(frame, cfg.evaluate.slip_bins, cfg.evaluate.load_bins_N)
+        report["models"][name] = per_set
+        report["runs"][name] = {k: meta.get(k) for k in
+                                ("run_dir", "mlflow_run_id", "train_time_s", "peak_memory_MB",
+                                 "n_train", "leave_one_level_out")}
+    pred = pd.concat(frames, ignore_index=True)
+    with atomic_write(RunDir(out_dir).predictions) as tmp:
+        pred.to_parquet(tmp, index=False)
+    jpath, mpath = write_report(report, out_dir, notes=SHORTFALL_NOTES)
+    if cfg.logger.get("mlflow") is not None:
+        _log_evaluation(cfg, report, out_dir, ds)
+    if cfg.get("latest_dir"):
+        latest = JobDir(cfg.latest_dir)
+        for p in (jpath, mpath):
+            with atomic_write(latest.path / p.name) as tmp:
+                tmp.write_bytes(p.read_bytes())
+        latest.write_runs(out_dir, {n: r["run_dir"] for n, r in report["runs"].items()},
+                          report["dataset"])
+    print(summary_table(report))
+    print(f"\nreport: {mpath.resolve()} and {jpath.resolve()}")
+    return report
+
+
+def _log_evaluation(cfg, report, out_dir, ds):
+    import mlflow
+
+    with tracking.mlflow_run(cfg, out_dir, run_name="evaluate", tags={"task": "evaluate"}):
+        tracking.log_dataset_input(ds, context="evaluation")
+        metrics = {}
+        for model, sets in report["models"].items():
+            for set_name, m in sets.items():
+                for k in ("tread_depth_rmse_mm", "tread_depth_mae_mm", "load_rmse_pct", "load_rmse_N"):
+                    metrics[f"{model}/{set_name}/{k}"] = m[k]
+        mlflow.log_metrics(metrics)
+        mlflow.log_artifact(str(out_dir / "report.json"))
+        mlflow.log_artifact(str(out_dir / "report.md"))

@@ -1,0 +1,72 @@
+"""Figures of a training or evaluation run: parity, error by wear level, learning curves (PNG)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..io import atomic_write  # noqa: E402
+
+__all__ = ["parity_plot", "error_by_wear_plot", "learning_curve_plot"]
+
+
+def _save(fig, path):
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def parity_plot(frame, path, title=""):
+    """Predicted against true tread depth and load, one colour per set."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    for set_name, part in frame.groupby("set"):
+        axes[0].scatter(part["tread_depth_mm"] + np.random.default_rng(0).uniform(-0.1, 0.1, len(part)),
+                        part["tread_depth_pred_mm"], s=3, alpha=0.4, label=set_name)
+        axes[1].scatter(part["load_N"], part["load_pred_N"], s=3, alpha=0.4, label=set_name)
+    for ax, unit in zip(axes, ("tread depth [mm]", "load [N]"), strict=True):
+        lo, hi = ax.get_xlim()
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+        ax.set_xlabel(f"true {unit}")
+        ax.set_ylabel(f"predicted {unit}")
+        ax.legend(markerscale=4)
+    axes[0].set_title("tread depth (x jittered)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def error_by_wear_plot(frame, train_levels_mm, path, title=""):
+    """Tread-depth RMSE and bias per wear level; training levels marked."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    err = frame["tread_depth_pred_mm"] - frame["tread_depth_mm"]
+    g = err.groupby(np.round(frame["wear_mm"], 3))
+    levels = np.array(g.mean().index)
+    ax.bar(levels, np.sqrt(g.apply(lambda e: np.mean(e**2))), width=0.35, label="RMSE")
+    ax.plot(levels, g.mean(), "ko-", label="bias")
+    for x in train_levels_mm:
+        ax.axvline(x, color="0.85", lw=0.8, zorder=0)
+    ax.set_xlabel("wear [mm] (grey lines: training levels)")
+    ax.set_ylabel("tread-depth error [mm]")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def learning_curve_plot(history, path, x_key, title=""):
+    """Curves of a list of dicts (per epoch or per training size)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    keys = sorted({k for h in history for k in h if k != x_key})
+    for k in keys:
+        pts = [(h[x_key], h[k]) for h in history if k in h]
+        if pts:
+            ax.plot(*zip(*pts, strict=True), "o-", label=k)
+    ax.set_xlabel(x_key)
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,145 @@
+"""Train one model (CNN or feature model) from a composed ``conf/train.yaml`` config.
+
+:func:`train` is what ``scripts/train.py`` runs: split by wear level, fit on the training
+traces (early stopping / model selection on the validation traces of the training levels
+only), predict the validation and every held-out set, write ``metrics.json``,
+``predictions.parquet``, ``report.json`` / ``report.md``, figures and the model into the run
+directory, and log all of it to MLflow. It returns the metric a sweeper minimises
+(``optimized_metric``, a *validation* metric: held-out levels never steer a sweep).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import resource
+import time
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pandas as pd
+import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from .. import tracking
+from ..io import atomic_write, write_json
+from ..models.artifacts import RunDir
+from .fit import FAMILIES
+from .metrics import prediction_frame, summarise
+from .plots import error_by_wear_plot, learning_curve_plot, parity_plot
+from .report import write_report
+from .splits import wear_levels_mm
+
+__all__ = ["train", "run_dir_of", "check_no_leak"]
+
+log = logging.getLogger(__name__)
+
+
+def run_dir_of(cfg: DictConfig) -> Path:
+    """Hydra's output dir (Hydra 1.3 does not chdir); ``paths.output_dir`` outside Hydra."""
+    if HydraConfig.initialized():
+        return Path(HydraConfig.get().runtime.output_dir)
+    return Path(cfg.paths.output_dir)
+
+
+def _peak_memory_MB() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
+
+
+def check_no_leak(wear_mm, indices, split) -> None:
+    """Raise if a train or validation trace carries a held-out wear level."""
+    w = wear_levels_mm(wear_mm)
+    held = sorted(split.heldout_levels)
+    for part in ("train", "val"):
+        bad = np.isin(w[getattr(indices, part)], held)
+        if bad.any():
+            raise RuntimeError(f"{int(bad.sum())} {part} traces carry held-out wear levels {held}")
+
+
+def train(cfg: DictConfig) -> dict:
+    """Train and evaluate the model of ``cfg``; returns the run summary (see module doc)."""
+    family = cfg.model.family
+    if family not in FAMILIES:
+        raise ValueError(f"model.family must be one of {sorted(FAMILIES)}, got {family!r}")
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg.torch_threads))
+    L.seed_everything(int(cfg.seed), workers=True)
+    run_dir = run_dir_of(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    split = instantiate(cfg.split, _convert_="all")
+    dm = instantiate(cfg.data, _partial_=True)(split=split)
+    dm.setup()
+    ds, idx = dm.dataset, dm.indices
+    check_no_leak(ds.labels["wear_mm"].to_numpy(), idx, split)
+    log.info("split %s: %d train, %d val, %s", split.name, len(idx.train), len(idx.val),
+             {k: len(v) for k, v in idx.heldout.items()})
+
+    use_mlflow = cfg.logger.get("mlflow") is not None
+    ctx = (tracking.mlflow_run(cfg, run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
+                               tags={"model": cfg.model.name, "family": family})
+           if use_mlflow else contextlib.nullcontext())
+    t0 = time.perf_counter()
+    with ctx as run:
+        if run is not None:
+            tracking.log_dataset_input(ds)
+        fitted = FAMILIES[family](cfg, dm, run, run_dir)
+        if not fitted.is_global_zero:  # DDP: only rank 0 evaluates and writes
+            return {}
+        train_time_s = time.perf_counter() - t0
+
+        sets = {"val": idx.val, **idx.heldout}
+        pred = pd.concat([prediction_frame(ds.labels, ix, *fitted.predict(ds, ix), set_name)
+                          for set_name, ix in sets.items()], ignore_index=True)
+        ecfg = cfg.evaluate
+        metrics = {s: summarise(pred[pred["set"] == s], ecfg.slip_bins, ecfg.load_bins_N) for s in sets}
+        summary = {
+            "name": cfg.model.name, "family": family, "run_dir": str(run_dir),
+            "mlflow_run_id": run.info.run_id if run is not None else None,
+            "train_time_s": train_time_s, "peak_memory_MB": _peak_memory_MB(),
+            "n_train": int(len(idx.train)), "n_val": int(len(idx.val)),
+            "train_levels_mm": list(idx.train_levels_mm),
+            "heldout": {k: list(v) for k, v in idx.heldout_levels_mm.items()},
+            "dataset": str(Path(cfg.data.path).resolve()), "metrics": metrics,
+            "leave_one_level_out": fitted.cv, "history": fitted.history,
+        }
+        _write_outputs(run_dir, pred, summary)
+        if run is not None:
+            _log_run(cfg, run_dir, summary, fitted, ds, idx)
+    log.info("run dir %s", run_dir)
+    return summary
+
+
+def _log_run(cfg, run_dir: Path, summary: dict, fitted, ds, idx):
+    import mlflow
+
+    tracking.log_metrics(summary["metrics"])
+    mlflow.log_metrics({"train_time_s": summary["train_time_s"], "peak_memory_MB": summary["peak_memory_MB"]})
+    for row in summary["leave_one_level_out"]:
+        mlflow.log_metric("lolo/tread_depth_rmse_mm", row["tread_depth_rmse_mm"],
+                          step=int(round(row["level_mm"] * 1000)))
+    for name in ("report.json", "report.md", "metrics.json", "parity.png", "error_by_wear.png",
+                 "learning_curve.png"):
+        mlflow.log_artifact(str(run_dir / name), artifact_path="report")
+    if cfg.logger.mlflow.get("log_model", True) and fitted.log_model is not None:
+        fitted.log_model(ds, idx.val[:8])
+
+
+def _write_outputs(run_dir: Path, pred: pd.DataFrame, summary: dict):
+    """Predictions, report, figures, then ``metrics.json`` last (it marks the run finished)."""
+    run = RunDir(run_dir)
+    with atomic_write(run.predictions) as tmp:
+        pred.to_parquet(tmp, index=False)
+    report = {"heldout": summary["heldout"], "train_levels_mm": summary["train_levels_mm"],
+              "dataset": summary["dataset"], "models": {summary["name"]: summary["metrics"]},
+              "runs": {summary["name"]: {k: summary[k] for k in
+                                         ("run_dir", "mlflow_run_id", "train_time_s", "peak_memory_MB")}}}
+    write_report(report, run_dir)
+    name = summary["name"]
+    parity_plot(pred, run_dir / "parity.png", title=name)
+    error_by_wear_plot(pred, summary["train_levels_mm"], run_dir / "error_by_wear.png", title=name)
+    x_key = "epoch" if summary["family"] == "cnn" else "n_train"
+    learning_curve_plot(summary["history"], run_dir / "learning_curve.png", x_key, title=name)
+    write_json(run.metrics, summary)

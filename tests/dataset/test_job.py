@@ -1,0 +1,97 @@
+"""Bad configurations fail before any work, with a message naming the key."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from learn.config import ConfigError
+from learn.dataset.generate import compose_config, run
+from learn.dataset.job import build_job
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("sampling.wear_levels_mm.max=11.0", "sampling.wear_levels_mm.max"),
+        ("sampling.wear_levels_mm.values=[0,5,10.8]", "sampling.wear_levels_mm.values"),
+        ("sampling.load_N.min=8000", "sampling.load_N.min"),
+        ("sampling.speed_kmh.max=-5", "sampling.speed_kmh.max"),
+        ("sampling.slip_ratio.braking.min=-1.5", "sampling.slip_ratio.braking.min"),
+        ("+sampling.camber_deg=1", "sampling.camber_deg"),
+        ("+bogus_key=1", "config.bogus_key"),
+        ("+sensor.noise_ue=3", "sensor.noise_ue"),
+        ("sensor.noise_ue_rms=-1", "sensor.noise_ue_rms"),
+        ("sensor.offset_ue_rms=-0.5", "sensor.offset_ue_rms"),
+        ("sensor.sample_rate_Hz=500", "sensor.sample_rate_Hz"),
+        ("sampling.unitire_skew.max=0.3", "sampling.unitire_skew"),
+        ("sampling.load_N.max=30000", "sampling.load_N.max"),
+        ("sampling.stiffness_variation_pct.k_w=-3", "sampling.stiffness_variation_pct.k_w"),
+        ("storage.n_angles=64", "storage.n_angles"),
+        ("n_traces=0", "n_traces"),
+        ("seed=-1", "seed"),
+        ("workers=-2", "workers"),
+        ("shard=99", "shard"),
+        ("tire.l_m=-0.01", "tire.l_m"),
+        ("+tire.width_mm=205", "tire.width_mm"),
+        ("sampling.design=lhs", "sampling.design"),
+    ],
+)
+def test_bad_config_names_key(tmp_path, override, key):
+    cfg = compose_config([f"out_dir={tmp_path / 'd'}", "n_traces=8", "progress=false", override])
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
+        run(cfg)
+    assert not (tmp_path / "d").exists(), "no work (not even the directory) before validation"
+
+
+def test_unknown_override_is_refused_by_hydra():
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match=r"sampling\.camber_deg"):
+        compose_config(["sampling.camber_deg=1"])
+
+
+def test_compose_inside_an_initialised_hydra():
+    from hydra import initialize_config_dir
+
+    from learn.data import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        assert compose_config(["n_traces=5"]).n_traces == 5
+
+
+def test_defaults_are_valid_and_documented_sizes():
+    job, options = build_job(compose_config())
+    assert job.n_traces == 98304 and job.shard_size == 8192 and job.n_shards == 12
+    assert job.plan.wear_levels_mm == tuple(0.5 * i for i in range(13))
+    assert options["workers"] >= 1 and options["shard"] is None
+
+
+def test_other_plan_in_out_dir_is_refused(tmp_path):
+    base = [f"out_dir={tmp_path / 'd'}", "n_traces=8", "storage.shard_size=8",
+            "storage.n_angles=128", "workers=1", "progress=false", "mlflow.enabled=false"]
+    run(compose_config(base))
+    with pytest.raises(ConfigError, match=r"sampling\.load_N\.max"):
+        run(compose_config([*base, "sampling.load_N.max=6000"]))
+
+
+def test_cli_exits_nonzero_naming_the_key(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts/generate.py"), f"out_dir={tmp_path / 'd'}",
+         "sensor.noise_ue_rms=-2", f"hydra.run.dir={tmp_path / 'h'}"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode != 0
+    assert "sensor.noise_ue_rms" in proc.stderr + proc.stdout
+    assert not (tmp_path / "d").exists()
+
+
+def test_paper_tire_config_is_the_physics_default():
+    """conf/tire/paper_205_55r16.yaml and physics.PAPER_205_55R16 are the same tyre."""
+    from physics import PAPER_205_55R16
+
+    job, _ = build_job(compose_config())
+    assert job.tire == PAPER_205_55R16

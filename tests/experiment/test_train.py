@@ -1,0 +1,205 @@
+"""The real Hydra configs and entry points on a tiny dataset: every model family trains,
+held-out levels never reach training, evaluation writes a report with the promised schema."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import open_dict
+
+from learn.data import CONF_DIR, make_tiny_dataset
+from learn.experiment.datamodule import WearDataModule
+from learn.experiment.evaluate import evaluate
+from learn.experiment.report import validate_report
+from learn.experiment.splits import SplitIndices, WearLevelSplit
+from learn.experiment.train import check_no_leak, train
+
+ROOT = Path(__file__).resolve().parents[2]
+HELD = [1.5, 3.0, 4.5, 6.0]
+TINY_CNN = ["model.net.channels=[4,8,8]", "model.net.hidden=16"]
+TINY = {"gbt": ["model.estimator.max_iter=30"], "gpr": ["model.max_train_traces=150"]}
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "tiny"
+    make_tiny_dataset(path, n_traces=520, seed=5, n_angles=256, shard_size=256)
+    return path
+
+
+def _cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name=config_name, return_hydra_config=True, overrides=[
+            f"data.path={tiny}", f"paths.log_dir={tmp_path}",
+            f"hydra.run.dir={tmp_path / run_name}",
+            *([] if "logger=none" in overrides else [
+                f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}",
+                f"logger.mlflow.artifact_location={tmp_path / 'mlartifacts'}"]), *overrides])
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(tmp_path / run_name)
+    HydraConfig().set_config(cfg)
+    (tmp_path / run_name).mkdir(parents=True, exist_ok=True)
+    return cfg
+
+
+def _train(model, tiny, tmp_path, extra=()):
+    over = [f"model={model}", "experiment=tiny", *(TINY_CNN if model.startswith("cnn") else []),
+            *TINY.get(model, []), *extra]
+    cfg = _cfg("train", tiny, tmp_path, over, run_name=f"train_{model}")
+    with open_dict(cfg):
+        cfg.hydra = None  # a plain config from here on, as in the template's tests
+    return train(cfg)
+
+
+@pytest.mark.parametrize("model", ["cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt"])
+def test_train_every_family(model, tiny, tmp_path):
+    s = _train(model, tiny, tmp_path)
+    run_dir = Path(s["run_dir"])
+    assert s["heldout"] == {"interpolation": [1.5, 3.0, 4.5], "extrapolation": [6.0]}
+    assert not set(s["train_levels_mm"]) & set(HELD)
+    for set_name in ("val", "interpolation", "extrapolation"):
+        m = s["metrics"][set_name]
+        assert np.isfinite(m["tread_depth_rmse_mm"]) and m["n_traces"] > 0
+    name = "cnn.pt" if model.startswith("cnn") else f"{model}.skops"
+    assert (run_dir / "model" / name).is_file()
+    validate_report(json.loads((run_dir / "report.json").read_text()))
+    for fig in ("parity.png", "error_by_wear.png", "learning_curve.png"):
+        assert (run_dir / fig).stat().st_size > 1000
+    # predictions of held-out sets contain exactly the held-out levels
+    import pandas as pd
+
+    pred = pd.read_parquet(run_dir / "predictions.parquet")
+    assert set(pred.loc[pred.set == "extrapolation", "wear_mm"]) == {6.0}
+    assert not set(pred.loc[pred.set == "val", "wear_mm"]) & set(HELD)
+    if model == "cnn_nll":
+        assert (pred["tread_depth_std_mm"] > 0).all()
+    if model == "gpr":
+        assert (pred["tread_depth_std_mm"] > 0).all()
+    # MLflow: params, per-set metrics, the dataset input and a logged model
+    import mlflow
+
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    run = mlflow.get_run(s["mlflow_run_id"])
+    assert "interpolation/tread_depth_rmse_mm" in run.data.metrics
+    assert run.data.params["split.name"] == "wear_levels"
+    assert run.inputs.dataset_inputs
+    model_uri = f"runs:/{s['mlflow_run_id']}/model"
+    loaded = mlflow.pyfunc.load_model(model_uri)
+    assert loaded.metadata.signature is not None
+    if model.startswith("cnn"):
+        assert any(k.startswith("val/loss") for k in run.data.metrics)
+
+
+def test_loaders_never_see_heldout_levels(tiny):
+    dm = WearDataModule(tiny, WearLevelSplit(), batch_size=64)
+    dm.setup()
+    held_depths = {round(10.76 - x, 3) for x in HELD}
+    for loader in (dm.train_dataloader(), dm.val_dataloader()):
+        for batch in loader:
+            depths = {round(float(x), 3) for x in batch["targets"][:, 0]}
+            assert not depths & held_depths
+    ext = {round(float(x), 3) for b in dm.heldout_dataloader("extrapolation") for x in b["targets"][:, 0]}
+    assert ext == {round(10.76 - 6.0, 3)}
+    # the leak check catches a contaminated split
+    idx = dm.indices
+    bad = SplitIndices(np.r_[idx.train, idx.heldout["interpolation"][:1]], idx.val, idx.heldout,
+                       idx.heldout_levels_mm, idx.train_levels_mm)
+    with pytest.raises(RuntimeError, match="held-out wear levels"):
+        check_no_leak(dm.dataset.labels["wear_mm"].to_numpy(), bad, dm.split)
+
+
+def test_loader_workers_and_determinism(tiny):
+    import torch
+
+    dm = WearDataModule(tiny, WearLevelSplit(), batch_size=50, num_workers=2, seed=3)
+    a = torch.cat([b["targets"] for b in dm.train_dataloader()])
+    b = torch.cat([b["targets"] for b in WearDataModule(tiny, WearLevelSplit(), batch_size=50,
+                                                        seed=3).train_dataloader()])
+    torch.testing.assert_close(a, b)  # workers re-open the memmap; same seeded order
+
+
+def test_cnn_deterministic(tiny, tmp_path):
+    a = _train("cnn", tiny, tmp_path / "a", ["logger=none"])
+    b = _train("cnn", tiny, tmp_path / "b", ["logger=none"])
+    assert a["metrics"]["interpolation"]["tread_depth_rmse_mm"] == \
+        b["metrics"]["interpolation"]["tread_depth_rmse_mm"]
+
+
+def test_evaluate_writes_report_schema(tiny, tmp_path):
+    dirs = [_train(m, tiny, tmp_path, ["logger=none"])["run_dir"] for m in ("cnn", "ridge")]
+    latest = tmp_path / "latest"
+    cfg = _cfg("evaluate", tiny, tmp_path, [f"run_dirs=[{','.join(dirs)}]", f"latest_dir={latest}"],
+               run_name="evaluate")
+    with open_dict(cfg):
+        cfg.hydra = None
+    cfg.paths.output_dir = str(tmp_path / "evaluate")
+    report = evaluate(cfg)
+    on_disk = json.loads((latest / "report.json").read_text())
+    validate_report(on_disk)
+    assert on_disk["heldout"] == {"interpolation": [1.5, 3.0, 4.5], "extrapolation": [6.0]}
+    for model in ("cnn", "ridge"):
+        for set_name in ("interpolation", "extrapolation"):
+            m = on_disk["models"][model][set_name]
+            assert {"tread_depth_rmse_mm", "load_rmse_pct", "tread_depth_mae_mm",
+                    "tread_depth_bias_mm", "tread_depth_p95_abs_error_mm", "load_rmse_N"} <= set(m)
+            assert {r["bin"] for r in m["by_wear_mm"]} <= {"1.5", "3", "4.5", "6"}
+            # the re-loaded models reproduce the training-time figures
+            train_metrics = json.loads((Path(report["runs"][model]["run_dir"]) / "metrics.json")
+                                       .read_text())["metrics"][set_name]
+            assert m["tread_depth_rmse_mm"] == pytest.approx(train_metrics["tread_depth_rmse_mm"],
+                                                            rel=1e-5)
+    runs = json.loads((latest / "runs.json").read_text())
+    assert Path(runs["models"]["cnn"]).name == "cnn.pt"
+    assert "report" in (latest / "report.md").read_text().lower()
+
+
+def test_evaluate_refuses_other_heldout(tiny, tmp_path):
+    d = _train("ridge", tiny, tmp_path, ["logger=none"])["run_dir"]
+    cfg = _cfg("evaluate", tiny, tmp_path, [f"run_dirs=[{d}]", "split.heldout.interpolation=[2.0]",
+                                             "logger=none"], run_name="evaluate")
+    with open_dict(cfg):
+        cfg.hydra = None
+    cfg.paths.output_dir = str(tmp_path / "evaluate")
+    with pytest.raises(ValueError, match="held-out levels"):
+        evaluate(cfg)
+
+
+def test_bad_config_errors(tiny, tmp_path):
+    with pytest.raises(Exception, match="data.batch_size"):
+        _train("ridge", tiny, tmp_path, ["data.batch_size=0"])
+    with pytest.raises(Exception, match="have no trace"):
+        _train("ridge", tiny, tmp_path, ["split.heldout.interpolation=[1.25]"])
+
+
+@pytest.mark.slow
+def test_multirun_sweep_cli(tiny, tmp_path):
+    """`-m model=cnn,ridge,gpr` through the real script."""
+    cmd = [sys.executable, "scripts/train.py", "-m", "model=cnn,ridge,gpr", "experiment=tiny",
+           *TINY_CNN[:0], f"data.path={tiny}", f"hydra.sweep.dir={tmp_path / 'multi'}",
+           f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}",
+           "logger.mlflow.log_model=false"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    runs = sorted((tmp_path / "multi").glob("*_*/metrics.json"))
+    assert [json.loads(p.read_text())["name"] for p in runs] == ["cnn", "ridge", "gpr"]
+
+
+@pytest.mark.slow
+def test_optuna_sweep_of_the_cnn(tiny, tmp_path):
+    """`-m experiment=cnn_optuna` runs the Optuna sweeper on the validation metric."""
+    cmd = [sys.executable, "scripts/train.py", "-m", "experiment=cnn_optuna", "hydra.sweeper.n_trials=2",
+           "hydra.sweeper.sampler.n_startup_trials=2", f"data.path={tiny}", "data.max_train_traces=200",
+           "trainer.max_epochs=1", "trainer.enable_progress_bar=false", *TINY_CNN[:1],
+           f"hydra.sweep.dir={tmp_path / 'optuna'}", f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert len(list((tmp_path / "optuna").glob("*_cnn/metrics.json"))) == 2
+    best = (tmp_path / "optuna" / "optimization_results.yaml").read_text()
+    assert "best_params" in best and "best_value" in best
