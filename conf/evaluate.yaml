@@ -1,6 +1,7 @@
 # Re-evaluate saved models on the held-out wear levels and write one combined report:
 # `python scripts/evaluate.py run_dirs='[runs/train/runs/..._cnn, ...]'`.
 defaults:
+  - evaluate_schema   # learn/experiment/schema.py: types and range checks
   - _self_
   - paths: default
   - data: default

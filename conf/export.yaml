@@ -24,6 +24,10 @@ registry:
   # MLflow's embedded sqlite store in the project root (tracking and registry in one db).
   tracking_uri: null   # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db (learn/tracking.py)
 
+defaults:
+  - export_schema   # learn/deploy/schema.py: types and range checks
+  - _self_
+
 hydra:
   run:
     dir: ${out_dir}

@@ -1,6 +1,7 @@
 # Strain-trace dataset generation: `python scripts/generate.py` (docs/dataset.md).
 # Every key can be overridden on the command line, e.g. `n_traces=100000 sensor=ideal`.
 defaults:
+  - generate_schema   # learn/dataset/schema.py: types and range checks of every key
   - tire: paper_205_55r16
   - sampling: default
   - sensor: default

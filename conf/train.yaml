@@ -1,6 +1,7 @@
 # Train one model and evaluate it on the held-out wear levels: `python scripts/train.py model=cnn`.
 # Sweeps: `python scripts/train.py -m model=cnn,ridge,gpr,svr,gbt`.
 defaults:
+  - train_schema   # learn/experiment/schema.py: types and range checks
   - _self_
   - paths: default
   - data: default

@@ -1,7 +1,8 @@
-"""Datasets, features, models, training, evaluation and export for tread-wear estimation.
+"""Datasets, models, experiments and deployment for tread-wear estimation (docs/architecture.md).
 
-Datasets: ``learn.data.open_dataset`` (``scripts/generate.py`` writes them, docs/dataset.md).
-Models: ``learn.features`` + ``learn.models`` (scikit-learn), ``learn.cnn`` (the 1D-CNN),
-trained and evaluated on held-out wear levels by ``scripts/train.py`` / ``scripts/evaluate.py``
-(docs/learning.md); exported by ``learn.export`` and used by ``learn.predict`` (docs/export.md).
+Layers, lowest first: :mod:`learn.config`, :mod:`learn.io`, :mod:`learn.targets`,
+:mod:`learn.tracking`; then :mod:`learn.dataset` (``scripts/generate.py``, docs/dataset.md),
+:mod:`learn.models`, :mod:`learn.experiment` (``scripts/train.py`` / ``scripts/evaluate.py``,
+docs/learning.md) and :mod:`learn.deploy` (``scripts/export.py`` / ``scripts/predict.py``,
+docs/export.md). ``from learn.data import open_dataset`` keeps working.
 """

@@ -41,6 +41,8 @@ def tracking_uri(configured: str | None = None) -> str:
     uri = str(uri)
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
         return "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
+    if uri.startswith("file:") and not uri.startswith("file:/"):  # file:./mlruns
+        return Path(uri[len("file:"):]).resolve().as_uri()
     if uri.startswith("file:") or "://" in uri:
         return uri
     return Path(uri).resolve().as_uri()
@@ -140,8 +142,9 @@ def log_metrics(metrics: dict) -> None:
             if isinstance(v, (int, float)) and np.isfinite(v):
                 flat[f"{set_name}/{k}"] = float(v)
         for row in m.get("by_wear_mm", []):
-            flat[f"{set_name}/wear_{row['bin']}mm/tread_depth_rmse_mm"] = row["tread_depth_rmse_mm"]
-            flat[f"{set_name}/wear_{row['bin']}mm/load_rmse_pct"] = row["load_rmse_pct"]
+            for k in ("tread_depth_rmse_mm", "load_rmse_pct"):
+                if np.isfinite(row[k]):
+                    flat[f"{set_name}/wear_{row['bin']}mm/{k}"] = float(row[k])
     mlflow.log_metrics(flat)
 
 

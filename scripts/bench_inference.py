@@ -12,7 +12,6 @@ writes the same numbers. ``--build-default`` exports an untrained StrainCNN of c
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -100,9 +99,9 @@ def main(argv=None) -> int:
             print(f"{Path(r['model']).name:<18} {r['size_kB']:8.1f} {b:>6} {m['p50_ms']:9.3f} "
                   f"{m['p95_ms']:9.3f} {m['p50_ms_per_trace']:9.4f} {m['traces_per_s']:10.0f}")
     if args.json:
-        tmp = args.json.with_name(f".{args.json.name}.tmp")
-        tmp.write_text(json.dumps(results, indent=2))
-        os.replace(tmp, args.json)
+        from learn.io import write_json
+
+        write_json(args.json, results)
     return 0
 
 

@@ -10,46 +10,33 @@ held-out traces, and registers cnn.onnx in the MLflow registry (registry.name).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
-from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
+from omegaconf.errors import OmegaConfBaseException
 
-from learn.config import CONF_DIR
-
-
-def _check(cfg: DictConfig) -> None:
-    """Refuse bad settings before any work (message names the key and its valid range)."""
-    run_dir = Path(cfg.run_dir)
-    if not run_dir.is_dir():
-        raise SystemExit(f"error: run_dir={str(run_dir)!r} is not a directory; train first "
-                         "(make run) or pass run_dir=<training run dir>")
-    for key in ("n_parity", "n_sample"):
-        v = cfg[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise SystemExit(f"error: {key} must be an integer >= 1, got {v!r}")
-    for key in ("tread_depth_mm", "load_N"):
-        v = cfg.tolerance[key]
-        if not isinstance(v, (int, float)) or not v > 0:
-            raise SystemExit(f"error: tolerance.{key} must be a number > 0, got {v!r}")
-    if cfg.registry.enabled and not str(cfg.registry.name or "").strip():
-        raise SystemExit("error: registry.name must be a non-empty model name "
-                         "(or registry.enabled=false)")
+from learn.config import CONF_DIR, ConfigError
+from learn.deploy.schema import ExportConfig, load
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="export")
 def main(cfg: DictConfig) -> None:
-    _check(cfg)
+    try:  # every setting is checked (learn/deploy/schema.py) before any work
+        ec = load(cfg, ExportConfig)
+    except (ConfigError, OmegaConfBaseException) as exc:
+        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        raise SystemExit(2) from None
     from learn.deploy.export_run import export_run
 
-    registry = ({"name": cfg.registry.name, "tracking_uri": cfg.registry.tracking_uri}
-                if cfg.registry.enabled else None)
+    registry = ({"name": ec.registry.name, "tracking_uri": ec.registry.tracking_uri}
+                if ec.registry.enabled else None)
     try:
-        summary = export_run(cfg.run_dir, cfg.out_dir, cnn_name=cfg.cnn_name, registry=registry,
-                             n_parity=cfg.n_parity, n_sample=cfg.n_sample, quantize=cfg.quantize,
-                             seed=cfg.seed, tolerance=OmegaConf.to_container(cfg.tolerance))
+        summary = export_run(ec.run_dir, ec.out_dir, cnn_name=ec.cnn_name, registry=registry,
+                             n_parity=ec.n_parity, n_sample=ec.n_sample, quantize=ec.quantize,
+                             seed=ec.seed, tolerance=dataclasses.asdict(ec.tolerance))
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

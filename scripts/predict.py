@@ -20,8 +20,10 @@ from pathlib import Path
 import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
-from learn.config import CONF_DIR
+from learn.config import CONF_DIR, ConfigError
+from learn.deploy.schema import PredictConfig, load
 
 # conf/ has a `model` config group (training), which would swallow `model=PATH`; so the app
 # takes conf/predict.yaml through the ConfigStore, outside conf/'s search path.
@@ -30,28 +32,19 @@ ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / 
 
 def run(cfg: DictConfig) -> int:
     from learn.deploy.inputs import OutOfRangeWarning, PredictInputError, read_inputs, validate_inputs
-    from learn.deploy.runtime import MODEL_SUFFIXES, load_model, predict_frame
+    from learn.deploy.runtime import load_model, predict_frame
     from learn.io import atomic_write
 
     try:
-        model_path, out = Path(cfg.model), Path(cfg.output)
-        if not model_path.is_file() or model_path.suffix not in MODEL_SUFFIXES:
-            raise PredictInputError(f"model={str(model_path)!r} must be an existing "
-                                    f"{'/'.join(MODEL_SUFFIXES)} file")
-        if out.suffix != ".csv":
-            raise PredictInputError(f"output={str(out)!r} must end in .csv")
-        if not out.resolve().parent.is_dir():
-            raise PredictInputError(f"output={str(out)!r}: directory {str(out.parent)!r} "
-                                    "does not exist")
-        if not isinstance(cfg.min_angles, int) or cfg.min_angles < 16:
-            raise PredictInputError(f"min_angles must be an integer >= 16, got {cfg.min_angles!r}")
-        inputs = validate_inputs(read_inputs(cfg.input), source=f"input={cfg.input!r}")
-        model = load_model(model_path)
+        pc = load(cfg, PredictConfig)  # every setting checked (learn/deploy/schema.py)
+        out = Path(pc.output)
+        inputs = validate_inputs(read_inputs(pc.input), source=f"input={pc.input!r}")
+        model = load_model(pc.model)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", OutOfRangeWarning)
-            frame = predict_frame(model, inputs, min_angles=cfg.min_angles)
-    except PredictInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+            frame = predict_frame(model, inputs, min_angles=pc.min_angles)
+    except (PredictInputError, ConfigError, OmegaConfBaseException) as exc:
+        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)

@@ -33,7 +33,8 @@ DIMENSIONS = (
     "mu_d_over_mu_s", "unitire_n", "unitire_lambda", "unitire_skew", "zeta",
     "k_w", "k_v", "E", "k_x",
 )
-#: Tyre-to-tyre stiffness variation: config key -> (TireParameters field, label column).
+#: Tyre-to-tyre stiffness variation: TireParameters field -> config key and label column (the
+#: tyre config's unit-suffixed name, :data:`learn.dataset.schema.TIRE_KEYS`).
 STIFFNESS = {"k_w": "k_w_N_m2", "k_v": "k_v_N_m2", "E": "E_Pa", "k_x": "k_x_N_m2"}
 REGIMES = ("cruising", "accelerating", "braking")
 _RANGES = ("load_N", "pressure_kPa", "speed_kmh", "mu_s", "mu_d_over_mu_s", "unitire_n",
@@ -119,9 +120,9 @@ class SamplingPlan:
             ranges[key] = value_range(cfg[key], f"{where}.{key}", lo, hi, low_open=lo_open)
         regimes = _regimes(cfg["slip_ratio"], f"{where}.slip_ratio")
         var = cfg["stiffness_variation_pct"]
-        check_keys(var, f"{where}.stiffness_variation_pct", set(STIFFNESS))
-        variation = {k: number(var[k], f"{where}.stiffness_variation_pct.{k}", 0, 50, high_open=True)
-                     for k in STIFFNESS}
+        check_keys(var, f"{where}.stiffness_variation_pct", set(STIFFNESS.values()))
+        variation = {k: number(var[c], f"{where}.stiffness_variation_pct.{c}", 0, 50, high_open=True)
+                     for k, c in STIFFNESS.items()}
         plan = cls(design, levels, ranges, regimes, variation)
         plan._check_unitire(where)
         plan._check_contact(tire, where)

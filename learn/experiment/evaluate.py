@@ -21,6 +21,7 @@ from ..models.artifacts import JobDir, RunDir, load_predictor
 from .datamodule import open_checked
 from .metrics import prediction_frame, summarise
 from .report import summary_table, write_report
+from .schema import EvaluateConfig, check
 from .train import run_dir_of
 
 __all__ = ["evaluate", "SHORTFALL_NOTES"]
@@ -53,6 +54,7 @@ def _as_list(x):
 
 def evaluate(cfg: DictConfig) -> dict:
     """Combined held-out report of the runs in ``cfg.run_dirs``; returns the report dict."""
+    check(cfg, EvaluateConfig)
     run_dirs = [Path(p) for p in _as_list(cfg.run_dirs)]
     if not run_dirs:
         raise ValueError("run_dirs must list at least one training run directory")

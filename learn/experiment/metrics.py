@@ -79,7 +79,7 @@ def breakdown(frame: pd.DataFrame, column: str, edges=None) -> list[dict]:
                          **regression_metrics(part)})
         return rows
     edges = np.asarray(edges, dtype=float)
-    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
+    if edges.ndim != 1 or edges.size < 2 or not np.all(np.diff(edges) > 0):  # NaN fails too
         raise ValueError(f"bin edges for {column} must be increasing, got {edges.tolist()}")
     x = frame[column].to_numpy(float)
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):

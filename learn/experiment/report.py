@@ -49,6 +49,7 @@ def validate_report(report: dict) -> None:
         for set_name in report["heldout"]:
             if set_name not in sets:
                 raise ValueError(f"report.models.{model} lacks held-out set {set_name!r}")
+        for set_name in sets:  # held-out sets and `val`: every one goes into the tables
             missing = [k for k in REQUIRED_SET_KEYS if k not in sets[set_name]]
             if missing:
                 raise ValueError(f"report.models.{model}.{set_name} lacks {missing}")

@@ -31,6 +31,7 @@ from .fit import FAMILIES
 from .metrics import prediction_frame, summarise
 from .plots import error_by_wear_plot, learning_curve_plot, parity_plot
 from .report import write_report
+from .schema import TrainConfig, check
 from .splits import wear_levels_mm
 
 __all__ = ["train", "run_dir_of", "check_no_leak"]
@@ -61,6 +62,7 @@ def check_no_leak(wear_mm, indices, split) -> None:
 
 def train(cfg: DictConfig) -> dict:
     """Train and evaluate the model of ``cfg``; returns the run summary (see module doc)."""
+    check(cfg, TrainConfig)
     family = cfg.model.family
     if family not in FAMILIES:
         raise ValueError(f"model.family must be one of {sorted(FAMILIES)}, got {family!r}")

@@ -208,10 +208,23 @@ def load_feature_model(path):
     import skops.io as sio
 
     untrusted = sio.get_untrusted_types(file=path)
-    bad = [t for t in untrusted if t.split(".")[0] not in ("sklearn", "numpy", "scipy", "builtins")]
+    # Types of the scientific stack only: a builtins.* or other function (eval, exec) is refused.
+    bad = [t for t in untrusted if t.split(".")[0] not in ("sklearn", "numpy", "scipy")
+           or not _is_type(t)]
     if bad:
         raise ValueError(f"{path} contains non-scikit-learn types {bad}; refusing to load")
     return sio.load(path, trusted=untrusted)
+
+
+def _is_type(dotted: str) -> bool:
+    """True when ``dotted`` (``module.Name``) names a class, not a function."""
+    import importlib
+
+    module, _, name = dotted.rpartition(".")
+    try:
+        return isinstance(getattr(importlib.import_module(module), name), type)
+    except (ImportError, AttributeError, ValueError):
+        return False
 
 
 def predict_features(estimator, features: pd.DataFrame):

@@ -1,0 +1,168 @@
+"""The schema of ``conf/generate.yaml``: Hydra structured configs with their range checks.
+
+Hydra composes ``conf/generate.yaml`` on top of :class:`GenerateConfig` (registered as
+``generate_schema``), so an unknown key or a value of the wrong type fails at composition with
+its full key. :func:`load` then builds the dataclasses, whose ``__post_init__`` checks every
+range and names the key (:class:`learn.config.ConfigError`), before any work.
+
+The tyre has one vocabulary: config keys carry their SI unit (``R_m``, ``E_Pa``); the one
+table from them to :class:`physics.TireParameters` fields is :data:`TIRE_KEYS`, read off
+:class:`TireConfig`'s field metadata.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from physics import TireParameters
+
+from ..config import ConfigError, check_keys, integer
+from .sampling import SamplingPlan
+from .sensor import SensorModel
+
+__all__ = ["TireConfig", "StorageConfig", "GenerateMlflowConfig", "GenerateConfig", "TIRE_KEYS", "load"]
+
+
+def _tire(name: str, doc: str):
+    """A tyre config field [unit in its name] for ``TireParameters.<name>``; None: its default."""
+    return field(default=None, metadata={"field": name, "doc": doc})
+
+
+@dataclass
+class TireConfig:
+    """``tire``: the tyre, SI units in the key names; an unset key keeps the physics default."""
+
+    name: str | None = None
+    R_m: float | None = _tire("R", "ring neutral-line radius [m]")
+    h_m: float | None = _tire("h", "ring (belt) thickness [m]")
+    b_m: float | None = _tire("b", "ring width [m]")
+    l_m: float | None = _tire("l", "new tread thickness [m]")
+    y_m: float | None = _tire("y", "neutral line to inner liner [m]")
+    E_Pa: float | None = _tire("E", "homogenised ring modulus [Pa]")
+    rho_kg_m3: float | None = _tire("rho", "ring density [kg/m^3]")
+    k_w_N_m2: float | None = _tire("k_w", "radial foundation stiffness [N/m^2]")
+    k_v_N_m2: float | None = _tire("k_v", "tangential foundation stiffness [N/m^2]")
+    zeta: float | None = _tire("zeta", "modal damping ratio [-]")
+    k_x_N_m2: float | None = _tire("k_x", "tread longitudinal stiffness [N/m^2]")
+    mu_s: float | None = _tire("mu_s", "static friction [-]")
+    mu_d: float | None = _tire("mu_d", "sliding friction [-]")
+    unitire_n: float | None = _tire("unitire_n", "Unitire uniformity factor [-]")
+    unitire_lambda: float | None = _tire("unitire_lambda", "Unitire concave-convex factor [-]")
+    unitire_skew: float | None = _tire("unitire_skew", "Unitire skew Delta/a [-]")
+    E_tread_Pa: float | None = _tire("E_tread", "tread compression modulus [Pa]")
+    q_ra1: float | None = _tire("q_ra1", "contact-length coefficient [-]")
+    q_ra2: float | None = _tire("q_ra2", "contact-length coefficient [-]")
+    I_r_kg_m2: float | None = _tire("I_r", "rim + hub inertia [kg m^2]")
+    n_modes: int | None = _tire("n_modes", "ring modes in the modal sum [-]")
+
+    def parameters(self, where: str = "tire") -> TireParameters:
+        """The :class:`physics.TireParameters`; its range errors name the config key."""
+        values = {TIRE_KEYS[k]: v for k, v in self.values().items()}
+        try:
+            return TireParameters(**values)
+        except (ValueError, TypeError) as err:
+            msg = str(err)
+            for key, name in TIRE_KEYS.items():
+                msg = msg.replace(f"TireParameters.{name} ", f"{where}.{key} ")
+            raise ConfigError(msg) from None
+
+    def values(self) -> dict:
+        """The keys that are set (``name`` excluded), in config units."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name != "name" and getattr(self, f.name) is not None}
+
+
+#: Tyre config key (unit in the name) -> :class:`physics.TireParameters` field (SI).
+TIRE_KEYS = {f.name: f.metadata["field"] for f in dataclasses.fields(TireConfig) if "field" in f.metadata}
+
+
+@dataclass
+class StorageConfig:
+    """``storage``: the on-disk layout (changing any of these changes the data)."""
+
+    shard_size: int = MISSING   # traces per shard [-]
+    n_angles: int = MISSING     # points per revolution of the stored trace [-]
+    load_grid: int = MISSING    # points per revolution of the contact-load grid [-]
+    store_clean: bool = False   # also store the pre-sensor strain
+
+    def check(self, n_modes: int) -> None:
+        integer(self.shard_size, "storage.shard_size", 1, 1 << 20)
+        integer(self.n_angles, "storage.n_angles", 2 * n_modes + 2, 1 << 16)
+        integer(self.load_grid, "storage.load_grid", 256, 1 << 16)
+
+
+@dataclass
+class GenerateMlflowConfig:
+    """``mlflow``: the generation run's tracking (``learn.tracking``)."""
+
+    enabled: bool = True
+    tracking_uri: str | None = None        # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db
+    experiment: str = "dataset-generation"
+    artifact_location: str | None = None   # artifact root of a new experiment
+
+
+@dataclass
+class GenerateConfig:
+    """``conf/generate.yaml``. After construction: ``tire_parameters``, ``plan``, ``sensor_model``
+    and ``n_shards`` hold the validated objects."""
+
+    out_dir: str = MISSING                # dataset directory
+    n_traces: int = MISSING               # traces in the dataset [-]
+    seed: int = MISSING                   # root of every random draw
+    tire: TireConfig = field(default_factory=TireConfig)
+    sampling: Any = MISSING               # checked by SamplingPlan.from_config
+    sensor: Any = MISSING                 # checked by SensorModel.from_config
+    storage: StorageConfig = field(default_factory=StorageConfig)
+    workers: int | None = 0               # local processes; 0 or null: all cores
+    shard: int | None = None              # make only this shard (cluster array job)
+    verify: str | None = None             # check this dataset's checksums instead
+    progress: bool = True
+    mlflow: GenerateMlflowConfig = field(default_factory=GenerateMlflowConfig)
+
+    def __post_init__(self):
+        if not self.out_dir:
+            raise ConfigError(f"out_dir must be a non-empty path, got {self.out_dir!r}")
+        self.tire_parameters = self.tire.parameters()
+        self.plan = SamplingPlan.from_config(self.sampling, self.tire_parameters)
+        self.sensor_model = SensorModel.from_config(self.sensor)
+        self.storage.check(self.tire_parameters.n_modes)
+        integer(self.n_traces, "n_traces", 1, 1 << 30)
+        integer(self.seed, "seed", 0, 2**63 - 1)
+        integer(self.workers or 0, "workers", 0, 4096)
+        self.n_shards = -(-self.n_traces // self.storage.shard_size)
+        if self.shard is not None:
+            integer(self.shard, "shard", 0, self.n_shards - 1)
+
+    def data_config(self) -> dict:
+        """The data-defining part (hashed into the plan): tyre, sampling, sensor, storage, size, seed."""
+        tire = {k: v for k, v in dataclasses.asdict(self.tire).items() if v is not None}
+        return {"tire": tire, "sampling": self.sampling, "sensor": self.sensor,
+                "storage": dataclasses.asdict(self.storage), "n_traces": self.n_traces, "seed": self.seed}
+
+
+ConfigStore.instance().store(name="generate_schema", node=GenerateConfig)
+
+
+def load(cfg) -> GenerateConfig:
+    """A composed generation config (DictConfig or plain dict) -> checked :class:`GenerateConfig`."""
+    if isinstance(cfg, GenerateConfig):
+        return cfg
+    if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) is GenerateConfig:
+        return OmegaConf.to_object(cfg)
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    known = {f.name for f in dataclasses.fields(GenerateConfig)}
+    check_keys(plain, "config", {"out_dir", "n_traces", "seed", "tire", "sampling", "sensor", "storage"},
+               known)
+    check_keys(plain["tire"], "tire", set(), set(TIRE_KEYS) | {"name"})
+    check_keys(plain["storage"], "storage", {"shard_size", "n_angles", "load_grid", "store_clean"})
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(GenerateConfig), plain))
+    except ConfigError:
+        raise
+    except Exception as err:  # an OmegaConf type error: name the key
+        raise ConfigError(str(err).splitlines()[0] + f" (key {getattr(err, 'full_key', '?')})") from None

@@ -1,0 +1,99 @@
+"""The schema of ``conf/export.yaml`` and ``conf/predict.yaml`` (Hydra structured configs).
+
+Types and closedness are checked by Hydra at composition (unknown key, wrong type: the full
+key is named); :func:`load` builds the dataclasses, whose ``__post_init__`` checks the ranges
+and the paths and raises :class:`learn.config.ConfigError` naming the key, before any work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, OmegaConf
+
+from ..config import ConfigError, integer, number
+
+__all__ = ["ToleranceConfig", "RegistryConfig", "ExportConfig", "PredictConfig", "load"]
+
+
+@dataclass
+class ToleranceConfig:
+    """``tolerance``: largest ONNX Runtime / .pt2 deviation from eager PyTorch allowed."""
+
+    tread_depth_mm: float = 1.0e-3  # [mm]
+    load_N: float = 0.5             # [N]
+
+    def __post_init__(self):
+        for key in ("tread_depth_mm", "load_N"):
+            number(getattr(self, key), f"tolerance.{key}", 0, low_open=True)
+
+
+@dataclass
+class RegistryConfig:
+    """``registry``: register ``cnn.onnx`` in MLflow under ``name``."""
+
+    enabled: bool = True
+    name: str = "treadwear-cnn"
+    tracking_uri: str | None = None  # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db
+
+    def __post_init__(self):
+        if self.enabled and not str(self.name or "").strip():
+            raise ConfigError("registry.name must be a non-empty model name (or registry.enabled=false)")
+
+
+@dataclass
+class ExportConfig:
+    """``conf/export.yaml``."""
+
+    run_dir: str = "runs/latest"   # runs/latest (runs.json) or one training run directory
+    out_dir: str = MISSING
+    cnn_name: str | None = None     # the CNN to export; null: "cnn" if present, else the first
+    n_parity: int = 256             # held-out traces of the parity check [-]
+    n_sample: int = 8               # held-out traces in heldout_sample.npz [-]
+    quantize: bool = False          # also write cnn.int8.onnx
+    seed: int = 0
+    tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
+    registry: RegistryConfig = field(default_factory=RegistryConfig)
+
+    def __post_init__(self):
+        if not Path(self.run_dir).is_dir():
+            raise ConfigError(f"run_dir={self.run_dir!r} is not a directory; train first "
+                              "(make run) or pass run_dir=<training run dir>")
+        integer(self.n_parity, "n_parity", 1)
+        integer(self.n_sample, "n_sample", 1)
+        integer(self.seed, "seed", 0)
+
+
+@dataclass
+class PredictConfig:
+    """``conf/predict.yaml``."""
+
+    model: str = MISSING    # .onnx / .pt2 (CNN) or .skops (feature model with its card)
+    input: str = MISSING    # .npz, .csv or .parquet of traces
+    output: str = MISSING   # .csv, one row per trace
+    min_angles: int = 256   # traces with fewer angles per revolution are refused [-]
+
+    def __post_init__(self):
+        from .runtime import MODEL_SUFFIXES
+
+        model, out = Path(self.model), Path(self.output)
+        if not model.is_file() or model.suffix not in MODEL_SUFFIXES:
+            raise ConfigError(f"model={self.model!r} must be an existing {'/'.join(MODEL_SUFFIXES)} file")
+        if out.suffix != ".csv":
+            raise ConfigError(f"output={self.output!r} must end in .csv")
+        if not out.resolve().parent.is_dir():
+            raise ConfigError(f"output={self.output!r}: directory {str(out.parent)!r} does not exist")
+        integer(self.min_angles, "min_angles", 16)
+
+
+ConfigStore.instance().store(name="export_schema", node=ExportConfig)
+ConfigStore.instance().store(name="predict_schema", node=PredictConfig)
+
+
+def load(cfg, schema: type):
+    """A composed config -> the checked ``schema`` dataclass (``hydra`` node left out)."""
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain.pop("hydra", None)
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), plain))

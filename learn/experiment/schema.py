@@ -1,0 +1,117 @@
+"""The schema of ``conf/train.yaml`` and ``conf/evaluate.yaml`` (Hydra structured configs).
+
+The top level, the metric bins and the MLflow logger are typed and closed: an unknown key or a
+wrong type fails at composition with its full key, and :func:`check` runs the range checks of
+the dataclasses before any work. The sections that are ``_target_`` objects (``data``,
+``split``, ``model``, ``trainer``, ``callbacks``) are checked by the objects they build, whose
+errors name the key: :class:`learn.experiment.datamodule.WearDataModule`,
+:class:`learn.experiment.splits.WearLevelSplit`, :class:`learn.models.cnn.StrainCNN`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, OmegaConf
+
+from ..config import ConfigError, integer
+
+__all__ = ["MetricsConfig", "MlflowLoggerConfig", "LoggerConfig", "TrainConfig", "EvaluateConfig", "check"]
+
+
+@dataclass
+class MetricsConfig:
+    """``evaluate``: breakdown bins of every report."""
+
+    slip_bins: list[float] = MISSING    # slip-ratio bin edges [-], increasing
+    load_bins_N: list[float] = MISSING  # load bin edges [N], increasing
+
+    def __post_init__(self):
+        for key in ("slip_bins", "load_bins_N"):
+            if getattr(self, key) == MISSING:  # the schema's own default, before composition
+                continue
+            edges = np.asarray(getattr(self, key), float)
+            if edges.size < 2 or np.any(np.diff(edges) <= 0):
+                raise ConfigError(f"evaluate.{key} must be at least two increasing bin edges, "
+                                  f"got {edges.tolist()}")
+
+
+@dataclass
+class MlflowLoggerConfig:
+    """``logger.mlflow``: one MLflow run per job (``learn.tracking``)."""
+
+    tracking_uri: str | None = None       # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db
+    experiment_name: str = "treadwear"
+    artifact_location: str | None = None  # artifact root of a new experiment
+    run_name: str | None = None           # null: <model>-<split>
+    log_model: bool = True                # log the model with a signature
+
+    def __post_init__(self):
+        if not self.experiment_name.strip():
+            raise ConfigError("logger.mlflow.experiment_name must be a non-empty name")
+
+
+@dataclass
+class LoggerConfig:
+    """``logger``: ``mlflow`` settings, or null (``logger=none``) for no tracking."""
+
+    mlflow: MlflowLoggerConfig | None = None
+
+
+@dataclass
+class _Common:
+    task_name: str = MISSING
+    seed: int = 0                # root of every random draw
+    torch_threads: int | None = 2  # intra-op threads; null: torch's default
+    paths: Any = MISSING
+    data: Any = MISSING
+    split: Any = MISSING
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    evaluate: MetricsConfig = field(default_factory=MetricsConfig)
+
+    def __post_init__(self):
+        integer(self.seed, "seed", 0, 2**32 - 1)
+        if self.torch_threads is not None:
+            integer(self.torch_threads, "torch_threads", 1, 1024)
+
+
+@dataclass
+class TrainConfig(_Common):
+    """``conf/train.yaml``."""
+
+    model: Any = MISSING
+    callbacks: Any = None
+    trainer: Any = MISSING
+    optimized_metric: str = "val/tread_depth_rmse_mm"  # a validation metric, never a held-out one
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not str(self.optimized_metric).startswith("val/"):
+            raise ConfigError(f"optimized_metric must be a validation metric (val/...), got "
+                              f"{self.optimized_metric!r}: held-out levels never steer a sweep")
+
+
+@dataclass
+class EvaluateConfig(_Common):
+    """``conf/evaluate.yaml``."""
+
+    run_dirs: Any = MISSING        # training run directories (list or comma-separated)
+    latest_dir: str | None = None  # also write the report here (runs/latest)
+
+
+ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+ConfigStore.instance().store(name="evaluate_schema", node=EvaluateConfig)
+
+
+def check(cfg, schema: type) -> None:
+    """Run the schema's range checks on a composed config (the ``hydra`` node is left out)."""
+    plain = OmegaConf.to_container(cfg, resolve=False)
+    plain.pop("hydra", None)
+    node = OmegaConf.merge(OmegaConf.structured(schema), plain)
+    for key in ("paths", "data", "split", "model", "callbacks", "trainer", "run_dirs"):
+        if key in node:  # `_target_` sections and paths keep their interpolations unresolved here
+            node[key] = None
+    OmegaConf.to_object(node)
