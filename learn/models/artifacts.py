@@ -34,17 +34,16 @@ from .features import FEATURE_COLUMNS, feature_frame
 __all__ = ["RunDir", "JobDir", "resolve_models", "save_cnn", "load_cnn", "predict_cnn",
            "save_feature_model", "load_feature_model", "predict_features", "load_predictor"]
 
-FAMILIES = ("cnn", "features")
-
-
 @dataclass(frozen=True)
-class RunDir:
-    """The layout of one training run directory (see module doc)."""
-
+class _Layout:
     path: Path
 
     def __post_init__(self):
         object.__setattr__(self, "path", Path(self.path))
+
+
+class RunDir(_Layout):
+    """The layout of one training run directory (see module doc)."""
 
     config = property(lambda self: self.path / "config.yaml")
     metrics = property(lambda self: self.path / "metrics.json")
@@ -97,14 +96,8 @@ class RunDir:
         return self.cnn if family == "cnn" else self.skops(read_json(self.features_meta)["name"])
 
 
-@dataclass(frozen=True)
-class JobDir:
+class JobDir(_Layout):
     """The main job's summary directory (``runs/latest``): combined report and ``runs.json``."""
-
-    path: Path
-
-    def __post_init__(self):
-        object.__setattr__(self, "path", Path(self.path))
 
     runs = property(lambda self: self.path / "runs.json")
 
