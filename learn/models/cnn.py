@@ -160,13 +160,20 @@ class StrainCNN(nn.Module):
         x = (window - self.window_mean) / self.window_std
         return x.unsqueeze(1), (side - self.side_mean) / self.side_std
 
-    def forward_scaled(self, x, s):
-        """Standardised inputs -> (standardised means (B, 2), log-variances (B, 2) or None)."""
+    def hidden(self, x, s):
+        """Standardised inputs -> the trunk's per-trace embedding (B, hidden) before the head."""
         g = self.features(x)
         h = torch.cat([g.mean(dim=-1), g.amax(dim=-1), s], dim=1)
         h = self.act(self.fuse1(h))
-        h = self.act(self.fuse2(h))
-        out = self.out(self.drop(h))
+        return self.act(self.fuse2(h))
+
+    def embed(self, strain, pressure_kPa, speed_kmh):
+        """Physical inputs -> per-trace embedding (B, hidden) (the drive model's input)."""
+        return self.hidden(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
+
+    def forward_scaled(self, x, s):
+        """Standardised inputs -> (standardised means (B, 2), log-variances (B, 2) or None)."""
+        out = self.out(self.drop(self.hidden(x, s)))
         if self.gaussian_nll:
             mu, log_var = out[:, :len(TARGETS)], out[:, len(TARGETS):].clamp(-12.0, 6.0)
             return mu, log_var
