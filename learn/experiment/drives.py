@@ -151,12 +151,12 @@ def evaluate_drives(ds, net, heldout_levels_mm: dict, train_levels_mm, *, durati
                 frames.append(frame)
                 by_model.setdefault(name, {})[str(d)] = drive_metrics(frame)
             by_duration[str(d)] = by_model["fusion"][str(d)]["tread_depth_rmse_mm"]
-        main = by_model["fusion"][str(int(duration_s))]
-        report[set_name] = {**main, "by_duration_s": by_duration,
-                            "by_model": {m: v[str(int(duration_s))]["tread_depth_rmse_mm"] for m, v in by_model.items()},
+        key = str(int(duration_s))
+        report[set_name] = {**by_model["fusion"][key], "by_duration_s": by_duration,
+                            "by_model": {m: v[key]["tread_depth_rmse_mm"] for m, v in by_model.items()},
                             "by_model_duration_s": {m: {k: x["tread_depth_rmse_mm"] for k, x in v.items()}
                                                     for m, v in by_model.items()},
-                            "coverage_by_model": {m: v[str(int(duration_s))]["coverage_90"] for m, v in by_model.items()}}
+                            "coverage_by_model": {m: v[key]["coverage_90"] for m, v in by_model.items()}}
     report["fusion"] = fusion.as_dict()
     return {"report": report, "fusion": fusion, "drive_set": pool,
             "per_drive": pd.concat(frames, ignore_index=True)}
