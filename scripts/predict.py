@@ -24,21 +24,35 @@ from omegaconf.errors import OmegaConfBaseException
 
 from learn.config import CONF_DIR, ConfigError
 from learn.deploy.schema import PredictConfig, load
+from learn.io import atomic_write
 
 # conf/ has a `model` config group (training), which would swallow `model=PATH`; so the app
 # takes conf/predict.yaml through the ConfigStore, outside conf/'s search path.
 ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / "predict.yaml"))
 
 
+def _write_drives(out: Path, frame) -> int:
+    with atomic_write(out) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.6g")
+    print(f"{len(frame)} drive(s) -> {out} (drive model, 90 % intervals)")
+    for _, row in frame.head(10).iterrows():
+        print(f"  drive {row['drive_id']}: tread depth {row['tread_depth_mm']:.2f} mm "
+              f"[{row['tread_depth_lo_mm']:.2f}, {row['tread_depth_hi_mm']:.2f}] from {row['n_traces']} traces")
+    return 0
+
+
 def run(cfg: DictConfig) -> int:
+    from learn.deploy.drive_runtime import is_drive_model, predict_drives, read_drive_ids
     from learn.deploy.inputs import OutOfRangeWarning, PredictInputError, read_inputs, validate_inputs
     from learn.deploy.runtime import load_model, predict_frame
-    from learn.io import atomic_write
 
     try:
         pc = load(cfg, PredictConfig)  # every setting checked (learn/deploy/schema.py)
         out = Path(pc.output)
         inputs = validate_inputs(read_inputs(pc.input), source=f"input={pc.input!r}")
+        if is_drive_model(pc.model):  # drive.onnx: one row per drive
+            ids = read_drive_ids(pc.input, len(inputs["strain"]))
+            return _write_drives(out, predict_drives(pc.model, inputs, ids, pc.min_angles))
         model = load_model(pc.model)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", OutOfRangeWarning)

@@ -36,7 +36,8 @@ from ..targets import INPUT_NAMES, TARGETS
 from .card import ONNX_OPSET
 from .card import output_names as card_output_names
 
-__all__ = ["PhysicalOutputs", "output_names", "export_cnn_onnx", "export_cnn_pt2", "quantize_onnx",
+__all__ = ["PhysicalOutputs", "output_names", "export_cnn_onnx", "export_drive_onnx", "DRIVE_OUTPUTS",
+           "export_cnn_pt2", "quantize_onnx",
            "onnx_parity", "pt2_parity", "export_feature_model"]
 
 
@@ -94,6 +95,28 @@ def export_cnn_onnx(net: StrainCNN, path, opset: int = ONNX_OPSET) -> Path:
     with atomic_write(path) as tmp:
         program.save(str(tmp), external_data=False)
     return path
+
+
+#: Outputs of the drive graph (each of shape (1,)).
+DRIVE_OUTPUTS = ("tread_depth_mm", "tread_depth_std_mm")
+
+
+def export_drive_onnx(graph, path, opset: int = ONNX_OPSET) -> Path:
+    """Write a :class:`learn.models.drive.DriveGraph` as ONNX: all traces of one drive (dynamic
+    count N) with pressure [kPa] and speed [km/h] in, tread depth [mm] and its std [mm] out."""
+    import logging
+
+    logging.getLogger("onnx_ir").setLevel(logging.WARNING)
+    graph = graph.cpu().eval()
+    example = _example(graph.cnn, batch=5)
+    n = torch.export.Dim("n_traces", min=1)
+    program = torch.onnx.export(graph, example, dynamo=True, input_names=list(INPUT_NAMES),
+                                output_names=list(DRIVE_OUTPUTS),
+                                dynamic_shapes={k: {0: n} for k in INPUT_NAMES},
+                                opset_version=opset, verbose=False)
+    with atomic_write(path) as tmp:
+        program.save(str(tmp), external_data=False)
+    return Path(path)
 
 
 def export_cnn_pt2(net: StrainCNN, path) -> Path:

@@ -91,3 +91,23 @@ def test_drive_set_net_is_permutation_invariant_and_masks_padding():
     mask[:, :30] = True
     c = net(padded, mask)
     assert torch.allclose(a[0], c[0], atol=1e-5)
+
+
+def test_drive_graph_exports_to_onnx_with_a_dynamic_trace_count(tmp_path):
+    import onnxruntime as ort
+
+    from learn.deploy.export import export_drive_onnx
+    from learn.models.cnn import StrainCNN
+
+    torch.manual_seed(0)
+    net = StrainCNN(n_angles=256, channels=(4, 8), hidden=16, gaussian_nll=True).eval()
+    graph = DriveGraph(net, DriveFusion(variance_scale=1.3, tyre_std_mm=0.1))
+    path = export_drive_onnx(graph, tmp_path / "drive.onnx")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    for n in (1, 7, 300):
+        x = (1e-3 * torch.randn(n, 256), torch.full((n,), 230.0), torch.full((n,), 60.0))
+        got = sess.run(None, {"strain": x[0].numpy(), "pressure_kPa": x[1].numpy(), "speed_kmh": x[2].numpy()})
+        with torch.no_grad():
+            ref = graph(*x)
+        assert got[0].shape == (1,) and np.allclose(got[0], ref[0].numpy(), atol=1e-4)
+        assert np.allclose(got[1], ref[1].numpy(), atol=1e-4)
