@@ -16,6 +16,13 @@ torch_threads: 2
 run_dirs: ???
 # Also write the report to this directory (e.g. runs/latest); null: only the run directory.
 latest_dir: null
+# Drive-level evaluation (learn/experiment/drives.py): a drive dataset (scripts/generate.py
+# --config-name generate_drives) and the evaluated CNN with a Gaussian-NLL head; path null: off.
+drives:
+  path: null
+  model: cnn_nll
+  duration_s: 600        # the report's default drive length [s]
+  drive_set_steps: 1500  # optimiser steps of the learned drive model
 
 hydra:
   run:

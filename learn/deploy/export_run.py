@@ -57,6 +57,10 @@ def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int 
                                                tolerance, registry, n_sample, log)
     for name, path in sorted(feats.items()):
         summary["models"][name] = _export_features(name, path, run, traces, out_dir, log)
+    if run.get("drive_dir"):
+        from .export_drive import export_drive
+
+        summary["drive"] = export_drive(run["drive_dir"], out_dir, seed=seed, tolerance=tolerance, log=log)
     if not summary["models"]:
         raise ValueError(f"{run_dir}: no CNN (.pt) or feature model (.skops) to export")
     return summary

@@ -24,7 +24,7 @@ from ..models.artifacts import predict_cnn
 from ..models.drive import DriveFusion, DriveSetNet
 from .splits import wear_levels_mm
 
-__all__ = ["DURATIONS_S", "drive_metrics", "evaluate_drives", "train_drive_set"]
+__all__ = ["DURATIONS_S", "drive_metrics", "evaluate_drives", "train_drive_set", "run_drive_evaluation"]
 
 #: Drive prefixes evaluated [s].
 DURATIONS_S = (60, 300, 600, 1800)
@@ -160,3 +160,44 @@ def evaluate_drives(ds, net, heldout_levels_mm: dict, train_levels_mm, *, durati
     report["fusion"] = fusion.as_dict()
     return {"report": report, "fusion": fusion, "drive_set": pool,
             "per_drive": pd.concat(frames, ignore_index=True)}
+
+
+def run_drive_evaluation(dcfg, model_files: dict, report: dict, out_dir, *, seed: int = 0) -> dict:
+    """The drive step of ``scripts/evaluate.py``: evaluate, save the estimators, plot.
+
+    ``dcfg`` is the ``drives`` config section (``path``, ``model``, ``duration_s``,
+    ``drive_set_steps``); ``model_files`` maps model names to their saved files. Writes
+    ``drive/fusion.json``, ``drive/drive_set.pt``, ``drive/per_drive.parquet`` and the figures
+    ``drive_rmse_vs_duration.png`` / ``drive_calibration.png`` into ``out_dir``; returns the
+    report's ``drives`` section.
+    """
+    from pathlib import Path
+
+    from ..dataset.reader import open_dataset
+    from ..io import atomic_write, write_json
+    from ..models.artifacts import load_cnn
+    from .plots import drive_calibration_plot, drive_duration_plot
+
+    if dcfg.model not in model_files or not str(model_files[dcfg.model]).endswith(".pt"):
+        raise ValueError(f"drives.model={dcfg.model!r} must be a CNN among the evaluated runs "
+                         f"{sorted(model_files)} (train it with model=cnn_nll)")
+    ds = open_dataset(dcfg.path)
+    if "drive_id" not in ds.labels.columns:
+        raise ValueError(f"drives.path={dcfg.path!r} is not a drive dataset (no drive_id labels); "
+                         "make one with scripts/generate.py --config-name generate_drives")
+    res = evaluate_drives(ds, load_cnn(model_files[dcfg.model]), report["heldout"], report["train_levels_mm"],
+                          duration_s=float(dcfg.duration_s), seed=seed, drive_set_steps=int(dcfg.drive_set_steps))
+    out = Path(out_dir) / "drive"
+    write_json(out / "fusion.json", {**res["fusion"].as_dict(), "cnn": str(Path(model_files[dcfg.model]).resolve()),
+                                     "dataset": str(Path(dcfg.path).resolve())})
+    pool = res["drive_set"]
+    with atomic_write(out / "drive_set.pt") as tmp:
+        torch.save({"n_embed": pool.embed_mean.numel(), "hidden": pool.score.in_features,
+                    "state_dict": pool.state_dict()}, tmp)
+    with atomic_write(out / "per_drive.parquet") as tmp:
+        res["per_drive"].to_parquet(tmp, index=False)
+    section = {**res["report"], "dataset": str(Path(dcfg.path).resolve()), "model": dcfg.model}
+    drive_duration_plot(section, Path(out_dir) / "drive_rmse_vs_duration.png")
+    per = res["per_drive"]
+    drive_calibration_plot(per[per["duration_s"] == int(dcfg.duration_s)], Path(out_dir) / "drive_calibration.png")
+    return section

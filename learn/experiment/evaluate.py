@@ -93,6 +93,11 @@ def evaluate(cfg: DictConfig) -> dict:
         report["runs"][name] = {k: meta.get(k) for k in
                                 ("run_dir", "mlflow_run_id", "train_time_s", "peak_memory_MB",
                                  "n_train", "leave_one_level_out")}
+    if cfg.drives.get("path"):
+        from .drives import run_drive_evaluation
+
+        files = {n: str(RunDir(r["run_dir"]).model_file()) for n, r in report["runs"].items()}
+        report["drives"] = run_drive_evaluation(cfg.drives, files, report, out_dir, seed=int(cfg.seed))
     pred = pd.concat(frames, ignore_index=True)
     with atomic_write(RunDir(out_dir).predictions) as tmp:
         pred.to_parquet(tmp, index=False)
@@ -105,7 +110,7 @@ def evaluate(cfg: DictConfig) -> dict:
             with atomic_write(latest.path / p.name) as tmp:
                 tmp.write_bytes(p.read_bytes())
         latest.write_runs(out_dir, {n: r["run_dir"] for n, r in report["runs"].items()},
-                          report["dataset"])
+                          report["dataset"], drive_dir=out_dir / "drive" if "drives" in report else None)
     print(summary_table(report))
     print(f"\nreport: {mpath.resolve()} and {jpath.resolve()}")
     return report

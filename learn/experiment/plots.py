@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 
 from ..io import atomic_write  # noqa: E402
 
-__all__ = ["parity_plot", "error_by_wear_plot", "learning_curve_plot"]
+__all__ = ["parity_plot", "error_by_wear_plot", "learning_curve_plot", "drive_duration_plot", "drive_calibration_plot"]
 
 
 def _save(fig, path):
@@ -68,5 +68,46 @@ def learning_curve_plot(history, path, x_key, title=""):
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def drive_duration_plot(drives: dict, path, title="tread-depth RMSE per drive"):
+    """RMSE per drive [mm] against drive duration [s], one line per estimator and held-out set."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for set_name, sec in drives.items():
+        if not isinstance(sec, dict) or "by_model_duration_s" not in sec:
+            continue
+        for model, rmse in sec["by_model_duration_s"].items():
+            d = sorted(rmse, key=float)
+            ax.plot([float(x) / 60 for x in d], [rmse[x] for x in d], "o-" if model == "fusion" else "s--",
+                    label=f"{model} / {set_name}")
+        if sec.get("bound_mm"):
+            ax.axhline(sec["bound_mm"], color="0.6", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("drive duration [min]")
+    ax.set_ylabel("tread-depth RMSE per drive [mm]")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def drive_calibration_plot(per_drive, path, title="drive-level calibration"):
+    """Empirical against nominal coverage of the per-drive intervals, per estimator and set."""
+    from scipy.stats import norm
+
+    nominal = np.linspace(0.05, 0.99, 40)
+    fig, ax = plt.subplots(figsize=(4.8, 4.5))
+    for (model, set_name), part in per_drive.groupby(["model", "set"]):
+        z = np.abs(part["tread_depth_mm"] - part["true_tread_depth_mm"]) / part["tread_depth_std_mm"]
+        ax.plot(nominal, [(z <= norm.ppf(0.5 + p / 2)).mean() for p in nominal], label=f"{model} / {set_name}")
+    ax.plot([0, 1], [0, 1], "k--", lw=1)
+    ax.axvline(0.9, color="0.8", lw=0.8)
+    ax.set_xlabel("nominal coverage")
+    ax.set_ylabel("empirical coverage")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, path)

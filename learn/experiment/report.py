@@ -23,8 +23,11 @@ import numpy as np
 
 from ..io import atomic_write
 
-__all__ = ["write_report", "validate_report", "summary_table", "REQUIRED_SET_KEYS"]
+__all__ = ["write_report", "validate_report", "summary_table", "drive_table", "REQUIRED_SET_KEYS",
+           "DRIVE_SET_KEYS"]
 
+#: Keys of each held-out set of the report's ``drives`` section.
+DRIVE_SET_KEYS = ("n_drives", "tread_depth_rmse_mm", "coverage_90", "bound_mm", "by_duration_s", "by_model")
 #: Keys every (model, set) entry of report.json must have.
 REQUIRED_SET_KEYS = ("n_traces", "tread_depth_rmse_mm", "tread_depth_mae_mm", "tread_depth_bias_mm",
                      "tread_depth_p95_abs_error_mm", "tread_depth_r2", "load_rmse_N",
@@ -53,6 +56,30 @@ def validate_report(report: dict) -> None:
             missing = [k for k in REQUIRED_SET_KEYS if k not in sets[set_name]]
             if missing:
                 raise ValueError(f"report.models.{model}.{set_name} lacks {missing}")
+    if "drives" in report:
+        drives = report["drives"]
+        if "duration_s" not in drives:
+            raise ValueError("report.drives lacks 'duration_s'")
+        for set_name in ("interpolation", "extrapolation"):
+            missing = [k for k in DRIVE_SET_KEYS if k not in drives.get(set_name, {})]
+            if missing:
+                raise ValueError(f"report.drives.{set_name} lacks {missing}")
+
+
+def drive_table(drives: dict) -> str:
+    """Markdown: RMSE per drive [mm] by duration and estimator, coverage, bound."""
+    durations = sorted(next(iter(drives["interpolation"]["by_model_duration_s"].values())), key=float)
+    lines = ["| set | estimator | " + " | ".join(f"{float(d) / 60:g} min" for d in durations)
+             + " | coverage 90 % | bound [mm] |", "|---|---|" + "---|" * (len(durations) + 2)]
+    for set_name in ("interpolation", "extrapolation", "robustness"):
+        sec = drives.get(set_name)
+        if not sec or "by_model_duration_s" not in sec:
+            continue
+        for model, rmse in sec["by_model_duration_s"].items():
+            cov = sec.get("coverage_by_model", {}).get(model)
+            lines.append(f"| {set_name} | {model} | " + " | ".join(_fmt(rmse.get(d)) for d in durations)
+                         + f" | {_fmt(cov, 2)} | {_fmt(sec.get('bound_mm'), 4)} |")
+    return "\n".join(lines)
 
 
 def _fmt(x, nd=3):
@@ -106,6 +133,13 @@ def write_report(report: dict, out_dir, notes: str = "") -> tuple[Path, Path]:
                       f"{_fmt(r.get('peak_memory_MB'), 0)} | `{r.get('run_dir')}` | "
                       f"{r.get('mlflow_run_id')} |")
         md.append("")
+    if "drives" in report:
+        d = report["drives"]
+        md += ["## Drives: one estimate per drive", "",
+               f"Tyres at held-out wear levels; RMSE of the per-drive tread depth [mm] by drive duration "
+               f"(default {d['duration_s']:g} s), coverage of the 90 % intervals at the default duration, and "
+               "the drive-level information bound (Cramér-Rao, tyre nuisances shared by the drive). "
+               "Figures: `drive_rmse_vs_duration.png`, `drive_calibration.png`.", "", drive_table(d), ""]
     if notes:
         md += ["## Notes", "", notes, ""]
     md += ["## Breakdowns", ""]

@@ -19,7 +19,8 @@ from omegaconf import MISSING, OmegaConf
 
 from ..config import ConfigError, integer
 
-__all__ = ["MetricsConfig", "MlflowLoggerConfig", "LoggerConfig", "TrainConfig", "EvaluateConfig", "check"]
+__all__ = ["MetricsConfig", "MlflowLoggerConfig", "LoggerConfig", "TrainConfig", "EvaluateConfig", "DrivesConfig",
+           "check"]
 
 
 @dataclass
@@ -95,11 +96,27 @@ class TrainConfig(_Common):
 
 
 @dataclass
+class DrivesConfig:
+    """``drives``: drive-level evaluation (``learn/experiment/drives.py``); ``path`` null: off."""
+
+    path: str | None = None     # drive dataset directory
+    model: str = "cnn_nll"      # the evaluated CNN with a Gaussian-NLL head
+    duration_s: float = 600.0   # default drive length of the report [s]
+    drive_set_steps: int = 1500  # optimiser steps of the learned drive model
+
+    def __post_init__(self):
+        if self.duration_s not in (60, 300, 600, 1800):
+            raise ConfigError(f"drives.duration_s must be one of 60, 300, 600, 1800 s, got {self.duration_s}")
+        integer(self.drive_set_steps, "drives.drive_set_steps", 1, 10**6)
+
+
+@dataclass
 class EvaluateConfig(_Common):
     """``conf/evaluate.yaml``."""
 
     run_dirs: Any = MISSING        # training run directories (list or comma-separated)
     latest_dir: str | None = None  # also write the report here (runs/latest)
+    drives: DrivesConfig = field(default_factory=DrivesConfig)
 
 
 ConfigStore.instance().store(name="train_schema", node=TrainConfig)

@@ -101,25 +101,28 @@ class JobDir(_Layout):
 
     runs = property(lambda self: self.path / "runs.json")
 
-    def write_runs(self, evaluate_dir, train_dirs: dict, dataset) -> Path:
-        """``runs.json``: the evaluation dir, each model's run dir and model file, the dataset."""
+    def write_runs(self, evaluate_dir, train_dirs: dict, dataset, drive_dir=None) -> Path:
+        """``runs.json``: the evaluation dir, each model's run dir and model file, the dataset,
+        and the drive estimators' directory (``drive/fusion.json``, ``drive/drive_set.pt``)."""
         dirs = {n: RunDir(Path(d).resolve()) for n, d in train_dirs.items()}
         return write_json(self.runs, {
             "evaluate_dir": str(Path(evaluate_dir).resolve()),
             "train_dirs": {n: str(r.path) for n, r in dirs.items()},
             "models": {n: str(r.model_file()) for n, r in dirs.items()},
-            "dataset": str(dataset)})
+            "dataset": str(dataset),
+            "drive_dir": str(Path(drive_dir).resolve()) if drive_dir else None})
 
 
 def resolve_models(path) -> dict:
-    """``{"models": {name: model file}, "train_dirs": {name: run dir}, "dataset": path or None}``
-    of a job directory (with ``runs.json``) or of one training run directory."""
+    """``{"models": {name: model file}, "train_dirs": {name: run dir}, "dataset": path or None,
+    "drive_dir": path or None}`` of a job directory (with ``runs.json``) or of one training run
+    directory (no drive estimators)."""
     path = Path(path)
     job = JobDir(path)
     if job.runs.is_file():
         runs = read_json(job.runs)
         return {"models": dict(runs.get("models", {})), "train_dirs": dict(runs.get("train_dirs", {})),
-                "dataset": runs.get("dataset")}
+                "dataset": runs.get("dataset"), "drive_dir": runs.get("drive_dir")}
     run = RunDir(path)
     if run.family is None:
         raise FileNotFoundError(
@@ -128,7 +131,7 @@ def resolve_models(path) -> dict:
     meta = read_json(run.metrics) if run.is_finished else {}
     name = meta.get("name") or run._saved_name()
     return {"models": {name: str(run.model_file())}, "train_dirs": {name: str(path)},
-            "dataset": meta.get("dataset")}
+            "dataset": meta.get("dataset"), "drive_dir": None}
 
 
 # ------------------------------------------------------------------------------- the CNN
