@@ -101,13 +101,13 @@ def test_model_file_error_without_model(tmp_path):
 def test_resolve_models_of_a_run_dir(tmp_path, fitted):
     run = feature_run(tmp_path / "train_ridge", fitted, metrics={"name": "ridge", "dataset": "/data/d"})
     assert resolve_models(run) == {"models": {"ridge": str(run / "model" / "ridge.skops")},
-                                   "train_dirs": {"ridge": str(run)}, "dataset": "/data/d"}
+                                   "train_dirs": {"ridge": str(run)}, "dataset": "/data/d", "drive_dir": None}
 
 
 def test_resolve_models_of_an_unfinished_run_dir(tmp_path, fitted):
     run = feature_run(tmp_path / "train", fitted, name="knn")
     assert resolve_models(run) == {"models": {"knn": str(run / "model" / "knn.skops")},
-                                   "train_dirs": {"knn": str(run)}, "dataset": None}
+                                   "train_dirs": {"knn": str(run)}, "dataset": None, "drive_dir": None}
 
 
 def test_job_dir_write_runs_round_trip(tmp_path, fitted):
@@ -122,7 +122,7 @@ def test_job_dir_write_runs_round_trip(tmp_path, fitted):
         "models": {"ridge": str((a / "model" / "ridge.skops").resolve()),
                    "other": str((b / "model" / "other.skops").resolve())},
         "train_dirs": {"ridge": str(a.resolve()), "other": str(b.resolve())},
-        "dataset": "/data/d"}
+        "dataset": "/data/d", "drive_dir": None}
 
 
 def test_job_dir_write_runs_refuses_run_without_model(tmp_path):
