@@ -136,7 +136,8 @@ def test_resolve_models_prefers_runs_json(tmp_path, fitted):
     # a directory that is both a job dir and a run dir resolves as the job (runs.json)
     run = feature_run(tmp_path, fitted)
     touch(tmp_path / "runs.json", json.dumps({"models": {"m": "/x.skops"}, "train_dirs": {"m": "/x"}}))
-    assert resolve_models(run) == {"models": {"m": "/x.skops"}, "train_dirs": {"m": "/x"}, "dataset": None}
+    assert resolve_models(run) == {"models": {"m": "/x.skops"}, "train_dirs": {"m": "/x"}, "dataset": None,
+                                   "drive_dir": None}
 
 
 def test_resolve_models_error_when_neither(tmp_path):
