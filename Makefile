@@ -21,6 +21,7 @@ run: $(STAMP)
 	$(BIN)/python scripts/run_all.py
 	$(BIN)/python scripts/export.py run_dir=runs/latest
 	$(BIN)/python scripts/predict.py model=runs/latest/export/cnn.onnx input=runs/latest/export/heldout_sample.npz output=runs/latest/export/heldout_predictions.csv
+	$(BIN)/python scripts/predict.py model=runs/latest/export/drive.onnx input=runs/latest/export/heldout_drives_sample.npz output=runs/latest/export/heldout_drive_predictions.csv
 
 ## The test suite (what CI runs).
 test: $(STAMP)

@@ -3,11 +3,13 @@
     python scripts/run_all.py                      # default dataset and models
     python scripts/run_all.py --models cnn ridge   # a subset
 
-1. generates the default dataset with ``scripts/generate.py`` unless it is already complete;
+1. generates the default dataset with ``scripts/generate.py`` unless it is already complete, and
+   the drive dataset (``--config-name generate_drives``, ``data/drives-default``);
 2. trains each model with ``scripts/train.py model=<name>`` in its own process (so that the
    peak memory of each model is its own), run directories under ``runs/main/<stamp>/``;
 3. re-evaluates the saved models with ``scripts/evaluate.py`` and writes the combined report to
-   ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file);
+   ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file),
+   with the drive-level section (tyres at held-out wear levels, one estimate per drive);
 4. prints the summary table and where the report and the MLflow runs are.
 """
 
@@ -20,7 +22,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = ("cnn", "ridge", "gpr", "svr", "gbt")
+MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
 
 
 def _run(cmd: list[str]) -> None:
@@ -34,6 +36,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", default="data/strain-default", help="dataset directory")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
+    ap.add_argument("--drives-dir", default="data/drives-default",
+                    help="drive dataset for the drive-level evaluation ('none': skip it)")
     ap.add_argument("--out", default="runs", help="root of runs/main and runs/latest")
     ap.add_argument("--tracking-uri", default=None,
                     help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)")
@@ -50,6 +54,10 @@ def main(argv=None) -> int:
     if not (ROOT / data / "manifest.json").exists() and not (data / "manifest.json").exists():
         _run([py, "scripts/generate.py", f"out_dir={data}", "progress=false",
               f"mlflow.tracking_uri={uri}", *args.generate])
+    drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
+    if drives is not None and not (drives / "manifest.json").exists():
+        _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={drives}",
+              "progress=false", f"mlflow.tracking_uri={uri}"])
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
@@ -62,7 +70,8 @@ def main(argv=None) -> int:
         run_dirs.append(str(run_dir))
     _run([py, "scripts/evaluate.py", f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
-          f"data.path={data}", f"logger.mlflow.tracking_uri={uri}"])
+          f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
+          *([f"drives.path={drives}"] if drives is not None else [])])
     print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
     print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
     print(f"run directories: {base}")
