@@ -23,6 +23,7 @@ drives:
   model: cnn_nll
   duration_s: 600        # the report's default drive length [s]
   drive_set_steps: 1500  # optimiser steps of the learned drive model
+  robustness_path: null  # drives of tyres outside the training spread (model mismatch)
 
 hydra:
   run:

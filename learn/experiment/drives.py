@@ -24,7 +24,8 @@ from ..models.artifacts import predict_cnn
 from ..models.drive import DriveFusion, DriveSetNet
 from .splits import wear_levels_mm
 
-__all__ = ["DURATIONS_S", "drive_metrics", "evaluate_drives", "train_drive_set", "run_drive_evaluation"]
+__all__ = ["DURATIONS_S", "drive_metrics", "evaluate_drives", "train_drive_set", "run_drive_evaluation",
+           "evaluate_robustness"]
 
 #: Drive prefixes evaluated [s].
 DURATIONS_S = (60, 300, 600, 1800)
@@ -162,11 +163,30 @@ def evaluate_drives(ds, net, heldout_levels_mm: dict, train_levels_mm, *, durati
             "per_drive": pd.concat(frames, ignore_index=True)}
 
 
+def evaluate_robustness(ds, net, fusion: DriveFusion, heldout_levels_mm: dict, duration_s: float) -> dict:
+    """Fusion metrics on drives of tyres outside the training spread (held-out levels only)."""
+    lab = ds.labels
+    levels = wear_levels_mm(lab["wear_mm"].to_numpy())
+    held = sorted({float(x) for v in heldout_levels_mm.values() for x in v})
+    rows = _prefix(lab, np.flatnonzero(np.isin(levels, np.round(held, 3))), duration_s)
+    if len(rows) == 0:
+        raise ValueError(f"{ds.path} has no drive at the held-out levels {held} mm")
+    mean, std = predict_cnn(net, ds, rows, progress=False)
+    drive = lab["drive_id"].to_numpy()[rows]
+    per = fusion.predict(mean[:, 0], std[:, 0], drive)
+    per["true_tread_depth_mm"] = pd.Series(lab["tread_depth_mm"].to_numpy()[rows]).groupby(drive).first().loc[
+        per["drive_id"]].to_numpy()
+    m = drive_metrics(per)
+    return {k: m[k] for k in ("n_drives", "tread_depth_rmse_mm", "coverage_90", "tread_depth_bias_mm",
+                              "interval_width_90_mm")} | {"dataset": str(ds.path)}
+
+
 def run_drive_evaluation(dcfg, model_files: dict, report: dict, out_dir, *, seed: int = 0) -> dict:
     """The drive step of ``scripts/evaluate.py``: evaluate, save the estimators, plot.
 
     ``dcfg`` is the ``drives`` config section (``path``, ``model``, ``duration_s``,
-    ``drive_set_steps``); ``model_files`` maps model names to their saved files. Writes
+    ``drive_set_steps``, ``robustness_path``: drives of tyres outside the training spread);
+    ``model_files`` maps model names to their saved files. Writes
     ``drive/fusion.json``, ``drive/drive_set.pt``, ``drive/per_drive.parquet`` and the figures
     ``drive_rmse_vs_duration.png`` / ``drive_calibration.png`` into ``out_dir``; returns the
     report's ``drives`` section.
@@ -197,6 +217,10 @@ def run_drive_evaluation(dcfg, model_files: dict, report: dict, out_dir, *, seed
     with atomic_write(out / "per_drive.parquet") as tmp:
         res["per_drive"].to_parquet(tmp, index=False)
     section = {**res["report"], "dataset": str(Path(dcfg.path).resolve()), "model": dcfg.model}
+    if dcfg.get("robustness_path"):
+        section["robustness"] = evaluate_robustness(open_dataset(dcfg.robustness_path),
+                                                    load_cnn(model_files[dcfg.model]), res["fusion"],
+                                                    report["heldout"], float(dcfg.duration_s))
     drive_duration_plot(section, Path(out_dir) / "drive_rmse_vs_duration.png")
     per = res["per_drive"]
     drive_calibration_plot(per[per["duration_s"] == int(dcfg.duration_s)], Path(out_dir) / "drive_calibration.png")

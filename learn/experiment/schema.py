@@ -103,6 +103,7 @@ class DrivesConfig:
     model: str = "cnn_nll"      # the evaluated CNN with a Gaussian-NLL head
     duration_s: float = 600.0   # default drive length of the report [s]
     drive_set_steps: int = 1500  # optimiser steps of the learned drive model
+    robustness_path: str | None = None  # drives of tyres outside the training spread (mismatch)
 
     def __post_init__(self):
         if self.duration_s not in (60, 300, 600, 1800):
