@@ -114,8 +114,8 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
     import mlflow.data
 
     frame = labels.copy()
-    if "regime" in frame:
-        frame["regime"] = frame["regime"].astype(str)
+    for column in frame.select_dtypes("category"):  # regime, and cycle / pressure_state of drives
+        frame[column] = frame[column].astype(str)
     with _quiet():
         return mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
                                        name=manifest["name"], digest=manifest["dataset_sha256"][:32])
@@ -163,10 +163,13 @@ def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacar
     out = Path(job.out_dir)
     with mlflow.start_run(experiment_id=exp, run_name=f"generate-{manifest['name']}") as run:
         mlflow.log_params({k: str(v)[:500] for k, v in flatten(job.data_config).items()})
-        metrics = {"n_traces": job.n_traces, "n_shards": job.n_shards,
+        metrics = {"n_traces": manifest["n_traces"], "n_shards": job.n_shards,
                    "traces_generated": summary["generated"], "generation_s": summary["seconds"]}
-        if summary.get("traces_per_s"):
-            metrics["traces_per_s"] = summary["traces_per_s"]
+        metrics.update({k: manifest[k] for k in ("n_drives", "n_tyres") if k in manifest})
+        for k in ("traces_per_s", "drives_per_s"):
+            if summary.get(k):
+                metrics[k] = summary[k]
+        metrics.update({f"drives_wear_{w}mm": c for w, c in manifest.get("drives_per_wear_level", {}).items()})
         metrics.update({f"traces_wear_{w}mm": c for w, c in manifest["counts_per_wear_level"].items()})
         mlflow.log_metrics(metrics)
         mlflow.set_tags({"dataset.path": str(out.resolve()), "dataset.sha256": manifest["dataset_sha256"],

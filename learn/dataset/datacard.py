@@ -38,7 +38,7 @@ def example_figure(out_dir: Path, labels, job) -> Path:
     phi_deg = np.degrees(-np.pi + 2 * np.pi * np.arange(job.n_angles) / job.n_angles)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     cmap = plt.get_cmap("viridis")
-    levels = list(job.plan.wear_levels_mm)
+    levels = list(job.wear_levels_mm)
     for _, row in pick.iterrows():
         strain = np.load(shard_paths(out_dir, int(row["shard"]))["strain"], mmap_mode="r")
         trace = np.asarray(strain[int(row["row"])], dtype=float) * 1e6
@@ -65,7 +65,8 @@ def example_figure(out_dir: Path, labels, job) -> Path:
 
 def write_datacard(out_dir: Path, labels, job, figure: Path, summary: dict) -> Path:
     """Write ``datacard.md`` (ranges, counts per wear level, sensor, figure); return its path."""
-    numeric = labels.drop(columns=["shard", "row", "trace_id", "wear_level"]).select_dtypes("number")
+    bookkeeping = ["shard", "row", "trace_id", "wear_level", "tyre_id", "drive_id", "revolution", "road_section"]
+    numeric = labels.drop(columns=[c for c in bookkeeping if c in labels]).select_dtypes("number")
     lines = [
         f"# Data card: {Path(out_dir).resolve().name}",
         "",
@@ -73,10 +74,7 @@ def write_datacard(out_dir: Path, labels, job, figure: Path, summary: dict) -> P
         "flexible ring model (Wang et al., Sensors 2025, 25, 2490). Format and sampling plan: "
         "`docs/dataset.md`; read it with `learn.data.open_dataset(path)`.",
         "",
-        f"- traces: {job.n_traces} in {job.n_shards} shard(s) of up to {job.shard_size}",
-        f"- angles per trace: {job.n_angles} (phi from -pi, contact centre at 0), float32 strain [-]",
-        f"- seed: {job.seed}; design: {job.plan.design}; plan hash: `{job.plan_hash[:16]}`",
-        f"- clean traces stored: {job.store_clean}",
+        *job.describe(labels),
     ]
     if summary.get("traces_per_s"):
         lines.append(f"- generation throughput of the last run: {summary['traces_per_s']:.0f} traces/s")

@@ -29,13 +29,16 @@ from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
 from ..io import flatten, read_json, write_json
+from .drive_job import DriveJob, build_drive_job
+from .drive_shard import generate_drive_shard
 from .job import BLOCK, PHYSICS_LABELS, Job, build_job
 from .manifest import finalize
 from .reader import StrainDataset, open_dataset
 from .sampling import REGIMES, physics_inputs
 from .storage import FORMAT_VERSION, MANIFEST, PLAN, ShardWriter, shard_record, verify_dataset
 
-__all__ = ["compose_config", "generate_shard", "run", "make_tiny_dataset"]
+__all__ = ["compose_config", "compose_drives_config", "generate_shard", "run", "make_tiny_dataset",
+           "make_tiny_drive_dataset"]
 
 
 def compose_config(overrides=()):
@@ -43,13 +46,22 @@ def compose_config(overrides=()):
     return compose("generate", overrides)
 
 
-def generate_shard(job: Job, index: int) -> dict:
+def compose_drives_config(overrides=()):
+    """The composed ``conf/generate_drives.yaml`` with Hydra overrides."""
+    return compose("generate_drives", overrides)
+
+
+def generate_shard(job: Job | DriveJob, index: int) -> dict:
     """Compute and write shard ``index``; return its record (single-threaded, deterministic).
 
     Traces are computed in fixed blocks of :data:`BLOCK` and written straight into the shard's
     memory-mapped temporary file; sensor draws come from ``SeedSequence(seed, (1, index))``.
+    A :class:`DriveJob`'s shard (whole drives) is made by :func:`generate_drive_shard`.
     """
     from threadpoolctl import threadpool_limits
+
+    if isinstance(job, DriveJob):
+        return generate_drive_shard(job, index)
 
     t0 = time.perf_counter()
     start, n = job.shard_rows(index)
@@ -103,19 +115,23 @@ def _diff(old, new):
     return [f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys if old.get(k) != new.get(k)]
 
 
-def _make_shards(job: Job, pending: list[int], workers: int, progress: bool) -> None:
+def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress: bool) -> int:
+    """Make the pending shards; return the number of traces made."""
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=sum(job.shard_rows(i)[1] for i in pending), unit="trace",
+    unit = getattr(job, "unit", "trace")
+    bar = tqdm(total=sum(job.shard_rows(i)[1] for i in pending), unit=unit,
                desc=f"generate {len(pending)} shard(s)", disable=not progress, smoothing=0.1)
+    made = 0
     with bar:
         if workers <= 1 or len(pending) == 1:
             for i in pending:
-                bar.update(generate_shard(job, i)["n_traces"])
-            return
+                made += generate_shard(job, i)["n_traces"]
+                bar.update(job.shard_rows(i)[1])
+            return made
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx) as pool:
-            futures = [pool.submit(generate_shard, job, i) for i in pending]
+            futures = {pool.submit(generate_shard, job, i): i for i in pending}
             remaining = set(futures)
             while remaining:
                 done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
@@ -123,7 +139,9 @@ def _make_shards(job: Job, pending: list[int], workers: int, progress: bool) -> 
                     if f.exception() is not None:
                         pool.shutdown(cancel_futures=True)
                         raise f.exception()
-                    bar.update(f.result()["n_traces"])
+                    made += f.result()["n_traces"]
+                    bar.update(job.shard_rows(futures[f])[1])
+    return made
 
 
 def run(cfg) -> dict:
@@ -146,11 +164,14 @@ def run(cfg) -> dict:
             raise SystemExit(1)
         print(f"verify: {plain['verify']} OK")
         return {"status": "verified", "out_dir": plain["verify"]}
-    job, options = build_job(plain)
+    drives = isinstance(plain, dict) and plain.get("layout") == "drives"
+    job, options = build_drive_job(plain) if drives else build_job(plain)
     job.out_dir.mkdir(parents=True, exist_ok=True)
     _check_plan(job)
-    summary = {"out_dir": str(job.out_dir), "n_traces": job.n_traces, "generated": 0,
+    summary = {"out_dir": str(job.out_dir), "n_traces": getattr(job, "n_traces", None), "generated": 0,
                "seconds": 0.0, "traces_per_s": None}
+    if drives:
+        summary.update(n_drives=job.n_drives, drives_generated=0, drives_per_s=None)
     if options["shard"] is not None:
         index = options["shard"]
         t0 = time.perf_counter()
@@ -163,22 +184,26 @@ def run(cfg) -> dict:
     pending = [i for i in range(job.n_shards) if shard_record(job.out_dir, i, job.plan_hash) is None]
     manifest_path = job.out_dir / MANIFEST
     if not pending and manifest_path.exists() and read_json(manifest_path).get("plan_hash") == job.plan_hash:
-        print(f"{job.out_dir} is already complete ({job.n_traces} traces); nothing to do")
-        return {**summary, "status": "complete"}
+        n = read_json(manifest_path).get("n_traces")
+        print(f"{job.out_dir} is already complete ({n} traces); nothing to do")
+        return {**summary, "n_traces": n, "status": "complete"}
     manifest_path.unlink(missing_ok=True)
     t0 = time.perf_counter()
-    if pending:
-        _make_shards(job, pending, options["workers"], options["progress"])
+    generated = _make_shards(job, pending, options["workers"], options["progress"]) if pending else 0
     seconds = time.perf_counter() - t0
-    generated = sum(job.shard_rows(i)[1] for i in pending)
     summary.update(generated=generated, seconds=seconds,
                    traces_per_s=generated / seconds if generated else None)
-    finalize(job, options, summary)
+    if drives:
+        made = sum(job.shard_rows(i)[1] for i in pending)
+        summary.update(drives_generated=made, drives_per_s=made / seconds if made else None)
+    manifest = finalize(job, options, summary)
+    summary["n_traces"] = manifest["n_traces"]
     total = time.perf_counter() - t0
     summary["total_seconds"] = total
     if generated:
+        drives_note = f", {summary['drives_per_s']:.2f} drives/s" if drives and summary["drives_per_s"] else ""
         print(f"generated {generated} traces in {seconds:.2f} s ({summary['traces_per_s']:.0f} "
-              f"traces/s); {total:.2f} s with labels, data card and manifest")
+              f"traces/s{drives_note}); {total:.2f} s with labels, data card and manifest")
     print(f"dataset complete: {job.out_dir}")
     return {**summary, "status": "complete"}
 
@@ -205,4 +230,15 @@ def make_tiny_dataset(path, n_traces: int = 96, seed: int = 0, n_angles: int = 2
             f"storage.n_angles={n_angles}", f"storage.shard_size={shard_size}",
             f"workers={workers}", "progress=false", "mlflow.enabled=false", *overrides]
     run(compose_config(args))
+    return open_dataset(path)
+
+
+def make_tiny_drive_dataset(path, n_drives: int = 4, seed: int = 0, duration_s: float = 60.0,
+                            n_angles: int = 256, drives_per_shard: int = 2,
+                            overrides: tuple[str, ...] = (), workers: int = 1) -> StrainDataset:
+    """Generate a small drive dataset with the real configs and pipeline (for tests); return it opened."""
+    args = [f"out_dir={Path(path)}", f"n_drives={n_drives}", f"seed={seed}", f"drive.duration_s={duration_s}",
+            f"storage.n_angles={n_angles}", f"storage.drives_per_shard={drives_per_shard}",
+            f"workers={workers}", "progress=false", "mlflow.enabled=false", *overrides]
+    run(compose_drives_config(args))
     return open_dataset(path)

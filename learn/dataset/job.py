@@ -69,10 +69,40 @@ class Job:
     plan_hash: str
     data_config: dict
 
+    layout = "traces"
+    unit = "trace"
+
     @property
     def n_shards(self) -> int:
         """Number of shards [-]."""
         return -(-self.n_traces // self.shard_size)
+
+    @property
+    def wear_levels_mm(self) -> tuple:
+        """The wear levels [mm]."""
+        return self.plan.wear_levels_mm
+
+    def manifest_fields(self, labels) -> dict:
+        """Layout-specific manifest entries: sizes, wear levels, counts, label units."""
+        from .sampling import LABEL_UNITS
+        from .sensor import SENSOR_LABEL_UNITS
+
+        return {
+            "layout": "traces", "n_traces": self.n_traces, "shard_size": self.shard_size,
+            "wear_levels_mm": list(self.wear_levels_mm),
+            "counts_per_wear_level": {f"{w:g}": int(c) for w, c in labels.groupby("wear_mm").size().items()},
+            "label_units": {**LABEL_UNITS, "shard": "shard index [-]", "row": "row within the shard [-]",
+                            **PHYSICS_LABEL_UNITS, **SENSOR_LABEL_UNITS},
+        }
+
+    def describe(self, labels) -> list[str]:
+        """Data-card bullet lines for this layout."""
+        return [
+            f"- traces: {self.n_traces} in {self.n_shards} shard(s) of up to {self.shard_size}",
+            f"- angles per trace: {self.n_angles} (phi from -pi, contact centre at 0), float32 strain [-]",
+            f"- seed: {self.seed}; design: {self.plan.design}; plan hash: `{self.plan_hash[:16]}`",
+            f"- clean traces stored: {self.store_clean}",
+        ]
 
     def shard_rows(self, index: int) -> tuple[int, int]:
         """(first trace, number of traces) of shard ``index``."""

@@ -16,17 +16,15 @@ import numpy as np
 import pandas as pd
 
 from ..io import atomic_write, is_temp_file, provenance, sha256_file, write_json
-from .job import PHYSICS_LABEL_UNITS, Job
+from .job import Job
 from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths, shard_record
 
 __all__ = ["finalize"]
 
 
-def finalize(job: Job, options: dict, summary: dict) -> dict:
+def finalize(job: Job, options: dict, summary: dict) -> dict:  # or a DriveJob
     """Combined labels, figure, data card and manifest (last); one MLflow run if enabled."""
     from . import datacard
-    from .sampling import LABEL_UNITS
-    from .sensor import SENSOR_LABEL_UNITS
 
     out = job.out_dir
     records = [shard_record(out, i, job.plan_hash) for i in range(job.n_shards)]
@@ -40,6 +38,8 @@ def finalize(job: Job, options: dict, summary: dict) -> dict:
         f.insert(0, "shard", np.full(len(f), i, dtype=np.int64))
         frames.append(f)
     labels = pd.concat(frames, ignore_index=True)
+    if "trace_id" not in labels:  # drive layout: ids are known once every shard is counted
+        labels.insert(0, "trace_id", np.arange(len(labels), dtype=np.int64))
     with atomic_write(out / LABELS) as tmp:
         labels.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
     for stale in out.iterdir():  # temporary files left by killed runs of this dataset
@@ -59,21 +59,16 @@ def finalize(job: Job, options: dict, summary: dict) -> dict:
         "plan_hash": job.plan_hash,
         "config": job.data_config,
         "tire_parameters": dataclasses.asdict(job.tire),
-        "n_traces": job.n_traces, "n_shards": job.n_shards, "shard_size": job.shard_size,
-        "n_angles": job.n_angles, "dtype": "float32", "strain_unit": "strain [-]",
+        "n_shards": job.n_shards, "n_angles": job.n_angles, "dtype": "float32", "strain_unit": "strain [-]",
         "phi": {"start_rad": -math.pi, "step_rad": 2 * math.pi / job.n_angles,
                 "convention": "fixed-frame angle from the contact centre; leading edge at phi < 0"},
         "store_clean": job.store_clean,
-        "wear_levels_mm": list(job.plan.wear_levels_mm),
-        "counts_per_wear_level": {f"{w:g}": int(c) for w, c in
-                                  labels.groupby("wear_mm").size().items()},
-        "label_units": {**LABEL_UNITS, **{
-            "shard": "shard index [-]", "row": "row within the shard [-]"},
-            **PHYSICS_LABEL_UNITS, **SENSOR_LABEL_UNITS},
+        **job.manifest_fields(labels),
         "shards": shards,
         "files": files,
         "dataset_sha256": digest.hexdigest(),
-        "throughput": {k: summary[k] for k in ("generated", "seconds", "traces_per_s")},
+        "throughput": {k: summary[k] for k in ("generated", "seconds", "traces_per_s", "drives_generated",
+                                               "drives_per_s") if k in summary},
     }
     if options["mlflow"].get("enabled"):
         from ..tracking import log_generation

@@ -7,6 +7,11 @@
 
 ``strain`` is memory-mapped shard by shard and opened lazily, so a :class:`StrainDataset` can be
 handed to DataLoader worker processes (it pickles as paths, never as data).
+
+Both layouts read the same way: ``layout`` is ``"traces"`` (independent traces,
+``conf/generate.yaml``) or ``"drives"`` (revolutions of drives of tyres,
+``conf/generate_drives.yaml``), whose labels add ``tyre_id``, ``drive_id`` and ``time_s``;
+:meth:`StrainDataset.drives` / :func:`drive_index` give each drive's rows in time order.
 """
 
 from __future__ import annotations
@@ -20,7 +25,10 @@ import pandas as pd
 from ..io import read_json
 from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths
 
-__all__ = ["ShardedArray", "StrainDataset", "open_dataset"]
+__all__ = ["ShardedArray", "StrainDataset", "open_dataset", "drive_index", "LAYOUTS"]
+
+#: Dataset layouts: independent traces, or revolutions of drives.
+LAYOUTS = ("traces", "drives")
 
 
 class ShardedArray:
@@ -114,7 +122,8 @@ class StrainDataset:
         Angle of each column from the contact centre, from -pi [rad].
     labels : pandas.DataFrame
         N rows in strain order: ``wear_mm``, ``tread_depth_mm``, ``load_N``, ``pressure_kPa``,
-        ``speed_kmh``, ``slip_ratio`` and every other drawn value (``manifest['label_units']``).
+        ``speed_kmh``, ``slip_ratio`` and every other drawn value (``manifest['label_units']``);
+        drive datasets add ``tyre_id``, ``drive_id``, ``time_s``, ``Fx_demand_N``, ...
     manifest : dict
         Contents of ``manifest.json``.
     clean : ShardedArray or None
@@ -135,6 +144,32 @@ class StrainDataset:
     def wear_levels_mm(self) -> list[float]:
         """The dataset's discrete wear levels [mm]."""
         return list(self.manifest["wear_levels_mm"])
+
+    @property
+    def layout(self) -> str:
+        """``"traces"`` or ``"drives"`` (datasets written before layouts existed: traces)."""
+        return self.manifest.get("layout", "traces")
+
+    def drives(self) -> dict[int, np.ndarray]:
+        """Rows of each drive, sorted by ``time_s``: ``{drive_id: row indices}`` (drive layout only)."""
+        if self.layout != "drives":
+            raise ValueError(f"{self.path} has layout {self.layout!r}; drives() needs a drive dataset")
+        return drive_index(self.labels)
+
+
+def drive_index(labels: pd.DataFrame) -> dict[int, np.ndarray]:
+    """``{drive_id: row positions of the drive in labels, sorted by time_s}``, drives ascending.
+
+    Rows are positions (``labels.iloc``, and rows of ``StrainDataset.strain``). Works on any
+    subset of a drive dataset's labels that keeps ``drive_id`` and ``time_s``.
+    """
+    missing = [c for c in ("drive_id", "time_s") if c not in labels]
+    if missing:
+        raise ValueError(f"labels lack column(s) {missing}: not a drive dataset")
+    drive = labels["drive_id"].to_numpy()
+    order = np.lexsort((labels["time_s"].to_numpy(), drive))
+    ids, starts = np.unique(drive[order], return_index=True)
+    return {int(d): rows for d, rows in zip(ids, np.split(order, starts[1:]), strict=True)}
 
 
 def open_dataset(path) -> StrainDataset:
@@ -161,6 +196,8 @@ def open_dataset(path) -> StrainDataset:
     if manifest.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"{path}: format_version {manifest.get('format_version')!r} is not "
                          f"supported (expected {FORMAT_VERSION})")
+    if manifest.get("layout", "traces") not in LAYOUTS:
+        raise ValueError(f"{path}: layout {manifest.get('layout')!r} is not one of {', '.join(LAYOUTS)}")
     counts = [s["n_traces"] for s in manifest["shards"]]
     k = manifest["n_angles"]
     strain = ShardedArray([shard_paths(path, s["index"])["strain"] for s in manifest["shards"]], counts, k)

@@ -25,7 +25,7 @@ from physics.contact import unitire_coefficients
 
 from ..config import ConfigError, check_keys, number, value_range
 
-__all__ = ["SamplingPlan", "LABEL_UNITS", "physics_inputs"]
+__all__ = ["SamplingPlan", "LABEL_UNITS", "physics_inputs", "wear_levels", "check_unitire", "STIFFNESS"]
 
 #: Order of the design dimensions; fixed, so that a dataset never depends on dict order.
 DIMENSIONS = (
@@ -107,7 +107,7 @@ class SamplingPlan:
         design = cfg["design"]
         if design not in ("sobol", "random"):
             raise ConfigError(f"{where}.design must be 'sobol' or 'random', got {design!r}")
-        levels = _wear_levels(cfg["wear_levels_mm"], f"{where}.wear_levels_mm", tire)
+        levels = wear_levels(cfg["wear_levels_mm"], f"{where}.wear_levels_mm", tire)
         limits = {
             "load_N": (0, math.inf, True), "pressure_kPa": (0, math.inf, True),
             "speed_kmh": (0, 400, False), "mu_s": (0, 5, True), "mu_d_over_mu_s": (0, 1, True),
@@ -124,7 +124,7 @@ class SamplingPlan:
         variation = {k: number(var[c], f"{where}.stiffness_variation_pct.{c}", 0, 50, high_open=True)
                      for k, c in STIFFNESS.items()}
         plan = cls(design, levels, ranges, regimes, variation)
-        plan._check_unitire(where)
+        check_unitire(plan.ranges, where)
         plan._check_contact(tire, where)
         return plan
 
@@ -179,19 +179,6 @@ class SamplingPlan:
         lo, hi = self.ranges[key]
         return lo + u * (hi - lo)
 
-    def _check_unitire(self, where):
-        """|B| <= 1 over the whole (n, lambda, skew) box, else the pressure turns negative."""
-        grid = [np.linspace(*self.ranges[k], 9) for k in ("unitire_n", "unitire_lambda", "unitire_skew")]
-        n, lam, skew = np.meshgrid(*grid, indexing="ij")
-        _, B = unitire_coefficients(n, lam, skew)
-        if np.max(np.abs(B)) > 1.0:
-            raise ConfigError(
-                f"{where}.unitire_skew range {self.ranges['unitire_skew']} is too wide for "
-                f"{where}.unitire_n {self.ranges['unitire_n']} and {where}.unitire_lambda "
-                f"{self.ranges['unitire_lambda']}: the Unitire pressure would turn negative "
-                f"(|B| = {np.max(np.abs(B)):.3g} > 1); keep |skew| below about 0.15"
-            )
-
     def _check_contact(self, tire, where):
         """Simulate the softest corners (max load, min pressure) so that no shard fails later."""
         soft = {f: getattr(tire, f) * (1 - self.stiffness_variation_pct[f] / 100) for f in ("k_w", "E")}
@@ -206,7 +193,22 @@ class SamplingPlan:
             ) from None
 
 
-def _wear_levels(cfg, key, tire):
+def check_unitire(ranges: dict, where: str) -> None:
+    """|B| <= 1 over the whole (n, lambda, skew) box of ``ranges``, else the pressure turns negative."""
+    grid = [np.linspace(*ranges[k], 9) for k in ("unitire_n", "unitire_lambda", "unitire_skew")]
+    n, lam, skew = np.meshgrid(*grid, indexing="ij")
+    _, B = unitire_coefficients(n, lam, skew)
+    if np.max(np.abs(B)) > 1.0:
+        raise ConfigError(
+            f"{where}.unitire_skew range {ranges['unitire_skew']} is too wide for "
+            f"{where}.unitire_n {ranges['unitire_n']} and {where}.unitire_lambda "
+            f"{ranges['unitire_lambda']}: the Unitire pressure would turn negative "
+            f"(|B| = {np.max(np.abs(B)):.3g} > 1); keep |skew| below about 0.15"
+        )
+
+
+def wear_levels(cfg, key: str, tire: TireParameters) -> tuple:
+    """Check a ``wear_levels_mm`` section ({min, max, step} or ``values``); the levels [mm], ascending."""
     check_keys(cfg, key, {"min", "max", "step"}, {"values"})
     l_mm = tire.l * 1e3
     if cfg.get("values") is not None:

@@ -21,11 +21,14 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from physics import TireParameters
 
-from ..config import ConfigError, check_keys, integer
+from ..config import ConfigError, check_keys, integer, number
+from .drives import DrivePlan, TyrePlan
 from .sampling import SamplingPlan
 from .sensor import SensorModel
+from .vehicle import Vehicle
 
-__all__ = ["TireConfig", "StorageConfig", "GenerateMlflowConfig", "GenerateConfig", "TIRE_KEYS", "load"]
+__all__ = ["TireConfig", "StorageConfig", "GenerateMlflowConfig", "GenerateConfig", "TIRE_KEYS", "load",
+           "DriveStorageConfig", "SlipConfig", "GenerateDrivesConfig", "load_drives"]
 
 
 def _tire(name: str, doc: str):
@@ -113,6 +116,7 @@ class GenerateConfig:
 
     out_dir: str = MISSING                # dataset directory
     n_traces: int = MISSING               # traces in the dataset [-]
+    layout: str = "traces"                # independent traces; `drives`: conf/generate_drives.yaml
     seed: int = MISSING                   # root of every random draw
     tire: TireConfig = field(default_factory=TireConfig)
     sampling: Any = MISSING               # checked by SamplingPlan.from_config
@@ -127,6 +131,9 @@ class GenerateConfig:
     def __post_init__(self):
         if not self.out_dir:
             raise ConfigError(f"out_dir must be a non-empty path, got {self.out_dir!r}")
+        if self.layout != "traces":
+            raise ConfigError(f"layout must be 'traces' in this config, got {self.layout!r}; drive "
+                              "datasets: --config-name generate_drives")
         self.tire_parameters = self.tire.parameters()
         self.plan = SamplingPlan.from_config(self.sampling, self.tire_parameters)
         self.sensor_model = SensorModel.from_config(self.sensor)
@@ -160,8 +167,112 @@ def load(cfg) -> GenerateConfig:
                known)
     check_keys(plain["tire"], "tire", set(), set(TIRE_KEYS) | {"name"})
     check_keys(plain["storage"], "storage", {"shard_size", "n_angles", "load_grid", "store_clean"})
+    return _to_object(GenerateConfig, plain)
+
+
+@dataclass
+class DriveStorageConfig:
+    """``storage`` of the drive layout: whole drives per shard (changing any of these changes the data)."""
+
+    drives_per_shard: int = MISSING  # drives per shard [-]
+    n_angles: int = MISSING          # points per revolution of the stored trace [-]
+    load_grid: int = MISSING         # points per revolution of the contact-load grid [-]
+    store_clean: bool = False        # also store the pre-sensor strain
+
+    def check(self, n_modes: int) -> None:
+        integer(self.drives_per_shard, "storage.drives_per_shard", 1, 1 << 16)
+        integer(self.n_angles, "storage.n_angles", 2 * n_modes + 2, 1 << 16)
+        integer(self.load_grid, "storage.load_grid", 256, 1 << 16)
+
+
+@dataclass
+class SlipConfig:
+    """``slip``: inversion of the tyre's F_x(kappa) for the demanded force (learn/dataset/slip.py)."""
+
+    tolerance_N: float = 1.0   # largest accepted |F_x - demand| of a trace that is not saturated [N]
+    max_iterations: int = 40   # simulations per trace at most [-]
+
+    def check(self) -> None:
+        number(self.tolerance_N, "slip.tolerance_N", 0, 1000, low_open=True)
+        integer(self.max_iterations, "slip.max_iterations", 1, 200)
+
+
+@dataclass
+class GenerateDrivesConfig:
+    """``conf/generate_drives.yaml``: tyres, vehicle and drives. After construction:
+    ``tire_parameters``, ``tyre_plan``, ``drive_plan``, ``vehicle_model``, ``sensor_model`` and
+    ``n_shards`` hold the validated objects."""
+
+    out_dir: str = MISSING            # dataset directory
+    n_drives: int = MISSING           # drives in the dataset [-]
+    seed: int = MISSING               # root of every random draw
+    layout: str = "drives"
+    tire: TireConfig = field(default_factory=TireConfig)
+    sampling: Any = MISSING           # per-tyre draws: checked by TyrePlan.from_config
+    tyres: Any = MISSING              # drives_per_tyre
+    sensor: Any = MISSING             # checked by SensorModel.from_config
+    vehicle: Any = MISSING            # checked by Vehicle.from_config
+    cycle: Any = MISSING              # checked by DrivePlan.from_config (with drive, road, pressure)
+    drive: Any = MISSING
+    road: Any = MISSING
+    pressure: Any = MISSING
+    slip: SlipConfig = field(default_factory=SlipConfig)
+    storage: DriveStorageConfig = field(default_factory=DriveStorageConfig)
+    workers: int | None = 0
+    shard: int | None = None
+    verify: str | None = None
+    progress: bool = True
+    mlflow: GenerateMlflowConfig = field(default_factory=GenerateMlflowConfig)
+
+    def __post_init__(self):
+        if not self.out_dir:
+            raise ConfigError(f"out_dir must be a non-empty path, got {self.out_dir!r}")
+        if self.layout != "drives":
+            raise ConfigError(f"layout must be 'drives' in this config, got {self.layout!r}")
+        integer(self.n_drives, "n_drives", 1, 1 << 24)
+        integer(self.seed, "seed", 0, 2**63 - 1)
+        integer(self.workers or 0, "workers", 0, 4096)
+        self.tire_parameters = self.tire.parameters()
+        self.tyre_plan = TyrePlan.from_config(self.sampling, self.tyres, self.tire_parameters)
+        self.drive_plan = DrivePlan.from_config(self.cycle, self.drive, self.road, self.pressure)
+        self.vehicle_model = Vehicle.from_config(self.vehicle)
+        self.sensor_model = SensorModel.from_config(self.sensor)
+        self.storage.check(self.tire_parameters.n_modes)
+        self.slip.check()
+        self.n_shards = -(-self.n_drives // self.storage.drives_per_shard)
+        if self.shard is not None:
+            integer(self.shard, "shard", 0, self.n_shards - 1)
+
+    def data_config(self) -> dict:
+        """The data-defining part (hashed into the plan)."""
+        tire = {k: v for k, v in dataclasses.asdict(self.tire).items() if v is not None}
+        keys = ("sampling", "tyres", "sensor", "vehicle", "cycle", "drive", "road", "pressure")
+        return {"layout": "drives", "tire": tire, **{k: getattr(self, k) for k in keys},
+                "slip": dataclasses.asdict(self.slip), "storage": dataclasses.asdict(self.storage),
+                "n_drives": self.n_drives, "seed": self.seed}
+
+
+ConfigStore.instance().store(name="generate_drives_schema", node=GenerateDrivesConfig)
+
+
+def load_drives(cfg) -> GenerateDrivesConfig:
+    """A composed drive-generation config (DictConfig or plain dict) -> checked :class:`GenerateDrivesConfig`."""
+    if isinstance(cfg, GenerateDrivesConfig):
+        return cfg
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    known = {f.name for f in dataclasses.fields(GenerateDrivesConfig)}
+    check_keys(plain, "config", {"out_dir", "n_drives", "seed", "tire", "sampling", "tyres", "sensor",
+                                 "vehicle", "cycle", "drive", "road", "pressure", "storage"}, known)
+    check_keys(plain["tire"], "tire", set(), set(TIRE_KEYS) | {"name"})
+    check_keys(plain["storage"], "storage", {"drives_per_shard", "n_angles", "load_grid"}, {"store_clean"})
+    if "slip" in plain:
+        check_keys(plain["slip"], "slip", set(), {"tolerance_N", "max_iterations"})
+    return _to_object(GenerateDrivesConfig, plain)
+
+
+def _to_object(schema, plain):
     try:
-        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(GenerateConfig), plain))
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), plain))
     except ConfigError:
         raise
     except Exception as err:  # an OmegaConf type error: name the key

@@ -108,8 +108,14 @@ class SensorModel:
                 "samples per revolution; raise sampling.speed_kmh.min"
             )
 
+    def gain_offset(self, z_gain, z_offset) -> tuple[np.ndarray, np.ndarray]:
+        """Gain factor 1 + g [-] and offset o [-] (strain) from standard-normal draws."""
+        gain = 1.0 + np.asarray(z_gain) * (self.gain_error_pct_rms / 100.0)
+        return gain, np.asarray(z_offset) * (self.offset_ue_rms * _UE)
+
     def apply(self, clean: np.ndarray, omega_rad_s: np.ndarray, rng: np.random.Generator,
-              band_limit: int | None = None):
+              band_limit: int | None = None, gain: np.ndarray | None = None,
+              offset: np.ndarray | None = None):
         """Measured traces and the drawn sensor values.
 
         Parameters
@@ -123,6 +129,10 @@ class SensorModel:
         band_limit : int, optional
             Highest harmonic present in ``clean`` (the ring model's n_modes) [-]; the Fourier
             shift then skips the empty bins above it. None keeps every bin.
+        gain, offset : ndarray (n,), optional
+            Given gain factors 1 + g [-] and offsets [-] (strain) of the traces, e.g. one gauge
+            per tyre over many revolutions (:meth:`gain_offset`); then they are not drawn and
+            ``rng`` draws only the per-revolution terms (drift, jitter, phase, noise).
 
         Returns
         -------
@@ -132,8 +142,11 @@ class SensorModel:
             The drawn values, columns of :data:`SENSOR_LABEL_UNITS`.
         """
         n, K = clean.shape
-        gain = 1.0 + rng.standard_normal(n) * (self.gain_error_pct_rms / 100.0)
-        offset = rng.standard_normal(n) * (self.offset_ue_rms * _UE)
+        if gain is None and offset is None:
+            gain, offset = self.gain_offset(rng.standard_normal(n), rng.standard_normal(n))
+        elif gain is None or offset is None:
+            raise ValueError("give both gain and offset, or neither")
+        gain, offset = np.broadcast_to(gain, (n,)).astype(float), np.broadcast_to(offset, (n,)).astype(float)
         drift = rng.standard_normal(n) * (self.drift_ue_rms * _UE)
         jitter = rng.standard_normal(n) * math.radians(self.trigger_jitter_deg_rms)
         phase = rng.random(n) if self.sample_rate_Hz is not None else np.zeros(n)

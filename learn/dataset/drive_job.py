@@ -1,0 +1,185 @@
+"""A drive-dataset run's validated settings (``conf/generate_drives.yaml``) as one picklable job.
+
+The counterpart of :mod:`learn.dataset.job` for the ``drives`` layout: :func:`build_drive_job`
+checks the whole config, naming the first bad key, before any work, and hashes the
+data-defining part (with :data:`DRIVES_ALGORITHM_VERSION`) into ``plan_hash``. A shard holds
+``storage.drives_per_shard`` whole drives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from physics import TireParameters, simulate_batch
+
+from ..config import ConfigError
+from .drives import DrivePlan, TyrePlan
+from .job import PHYSICS_LABEL_UNITS, _cpu_count
+from .sampling import LABEL_UNITS
+from .schema import load_drives
+from .sensor import SENSOR_LABEL_UNITS, SensorModel
+from .vehicle import GRAVITY_M_S2, Vehicle
+
+__all__ = ["DRIVES_ALGORITHM_VERSION", "DRIVE_LABEL_UNITS", "DriveJob", "build_drive_job"]
+
+#: Bumped whenever the same drive config would give other bytes (part of the plan hash).
+DRIVES_ALGORITHM_VERSION = 1
+
+#: Every label column of a drive dataset with its unit (``labels.parquet`` adds shard, row).
+DRIVE_LABEL_UNITS = {
+    "trace_id": "index of the trace in the dataset (drive by drive, in time order) [-]",
+    "tyre_id": "tyre, unique per tyre; a tyre has one wear level and gauge [-]",
+    "drive_id": "drive, unique per drive [-]",
+    "revolution": "sampling instant k of the drive, time_s = k / revolution_rate_Hz [-]",
+    "time_s": "time since the start of the drive [s]",
+    "cycle": "driving cycle of the drive (learn/dataset/cycles)",
+    "cycle_time_s": "time within the cycle (window offset + time_s, modulo its length) [s]",
+    "distance_m": "distance driven since the start of the drive [m]",
+    **{k: LABEL_UNITS[k] for k in ("wear_level", "wear_mm", "tread_depth_mm")},
+    "load_N": "vertical load of the instrumented wheel, static + load transfer [N]",
+    "pressure_kPa": "inflation pressure of the drive [kPa]",
+    "pressure_state": "cold or warm tyre for the drive",
+    "speed_kmh": "vehicle speed [km/h]",
+    "accel_mps2": "vehicle longitudinal acceleration [m/s^2]",
+    "Fx_demand_N": "longitudinal road force the wheel must transmit (vehicle dynamics), + forward [N]",
+    "slip_ratio": "slip ratio whose simulated F_x meets Fx_demand_N, > 0 driving, < 0 braking [-]",
+    "slip_saturated": "demand beyond the tyre's F_x on that road: slip at the curve's extreme, Fx_N short",
+    "regime": "from Fx_demand_N / load_N: cruising within +-0.05, accelerating above, braking below",
+    "road_section": "index of the drive's road section (piecewise-constant friction) [-]",
+    "mu_s": "static friction of the road section [-]",
+    "mu_d": "sliding friction, mu_s x the tyre's mu_d / mu_s [-]",
+    **{k: LABEL_UNITS[k] for k in ("unitire_n", "unitire_lambda", "unitire_skew", "zeta", "k_w_N_m2",
+                                   "k_v_N_m2", "E_Pa", "k_x_N_m2")},
+    **PHYSICS_LABEL_UNITS,
+    **SENSOR_LABEL_UNITS,
+    "sensor_gain": "gain factor 1 + g of the tyre's gauge [-] (per tyre)",
+    "sensor_offset_ue": "additive offset of the tyre's gauge [microstrain] (per tyre)",
+    "shard": "shard index [-]",
+    "row": "row within the shard [-]",
+}
+
+
+@dataclass(frozen=True)
+class DriveJob:
+    """Everything a drive-shard worker needs (picklable, validated)."""
+
+    out_dir: Path
+    tire: TireParameters
+    tyre_plan: TyrePlan
+    drive_plan: DrivePlan
+    vehicle: Vehicle
+    sensor: SensorModel
+    n_drives: int
+    seed: int
+    drives_per_shard: int
+    n_angles: int
+    load_grid: int
+    store_clean: bool
+    slip_tolerance_N: float
+    slip_max_iterations: int
+    plan_hash: str
+    data_config: dict
+
+    layout = "drives"
+    unit = "drive"
+
+    @property
+    def n_shards(self) -> int:
+        """Number of shards [-]."""
+        return -(-self.n_drives // self.drives_per_shard)
+
+    @property
+    def n_tyres(self) -> int:
+        """Number of tyres [-]."""
+        return self.tyre_plan.n_tyres(self.n_drives)
+
+    @property
+    def wear_levels_mm(self) -> tuple:
+        """The wear levels [mm]."""
+        return self.tyre_plan.wear_levels_mm
+
+    def shard_rows(self, index: int) -> tuple[int, int]:
+        """(first drive, number of drives) of shard ``index``."""
+        start = index * self.drives_per_shard
+        return start, min(self.drives_per_shard, self.n_drives - start)
+
+    def manifest_fields(self, labels) -> dict:
+        """Layout-specific manifest entries: counts of tyres, drives and traces."""
+        per_drive = labels.groupby("drive_id")["wear_mm"].first()
+        per_tyre = labels.groupby("tyre_id")["wear_mm"].first()
+        return {
+            "layout": "drives", "n_traces": int(len(labels)), "n_drives": self.n_drives,
+            "n_tyres": int(labels["tyre_id"].nunique()), "drives_per_shard": self.drives_per_shard,
+            "drives_per_tyre": self.tyre_plan.drives_per_tyre,
+            "wear_levels_mm": list(self.wear_levels_mm),
+            "counts_per_wear_level": {f"{w:g}": int(c) for w, c in labels.groupby("wear_mm").size().items()},
+            "drives_per_wear_level": {f"{w:g}": int(c) for w, c in per_drive.value_counts().sort_index().items()},
+            "tyres_per_wear_level": {f"{w:g}": int(c) for w, c in per_tyre.value_counts().sort_index().items()},
+            "vehicle": dataclasses.asdict(self.vehicle),
+            "cycles": {n: w for n, w in self.drive_plan.cycles},
+            "slip": {"tolerance_N": self.slip_tolerance_N,
+                     "saturated_traces": int(labels["slip_saturated"].sum())},
+            "label_units": dict(DRIVE_LABEL_UNITS),
+        }
+
+    def describe(self, labels) -> list[str]:
+        """Data-card bullet lines for this layout."""
+        p = self.drive_plan
+        return [
+            f"- layout: drives; {self.n_drives} drives of {p.duration_s:g} s on {labels['tyre_id'].nunique()} "
+            f"tyres ({self.tyre_plan.drives_per_tyre} drives per tyre, one wear level each), "
+            f"{len(labels)} revolutions at {p.revolution_rate_Hz:g} Hz, {self.n_shards} shard(s)",
+            f"- cycles: {', '.join(f'{n} ({w:.0%})' for n, w in p.cycles)}; instrumented wheel "
+            f"{self.vehicle.instrumented_wheel} of a {self.vehicle.mass_kg:g} kg {self.vehicle.driven_axle}-driven car",
+            f"- slip inverted to {self.slip_tolerance_N:g} N; saturated traces: {int(labels['slip_saturated'].sum())}",
+            f"- angles per trace: {self.n_angles} (phi from -pi, contact centre at 0), float32 strain [-]",
+            f"- seed: {self.seed}; plan hash: `{self.plan_hash[:16]}`; clean traces stored: {self.store_clean}",
+        ]
+
+
+def build_drive_job(cfg) -> tuple[DriveJob, dict]:
+    """Validate a drive-generation config; return the :class:`DriveJob` and the run options.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first bad key, before any work (including a wheel load the contact model
+        cannot carry at the lowest pressure, and a sensor rate below Nyquist at the top speed).
+    """
+    gc = load_drives(cfg)
+    data_config = {"algorithm_version": DRIVES_ALGORITHM_VERSION, **gc.data_config()}
+    plan_hash = hashlib.sha256(json.dumps(data_config, sort_keys=True).encode()).hexdigest()
+    st = gc.storage
+    job = DriveJob(Path(gc.out_dir), gc.tire_parameters, gc.tyre_plan, gc.drive_plan, gc.vehicle_model,
+                   gc.sensor_model, gc.n_drives, gc.seed, st.drives_per_shard, st.n_angles, st.load_grid,
+                   st.store_clean, gc.slip.tolerance_N, gc.slip.max_iterations, plan_hash, data_config)
+    _check_contact(job)
+    tire, plan = job.tire, job.drive_plan
+    r0 = tire.R + 0.5 * tire.h + tire.l
+    job.sensor.check_rate(plan.max_speed_kmh / 3.6 / (2 * math.pi * (r0 - job.wear_levels_mm[-1] * 1e-3)),
+                          plan.min_speed_kmh / 3.6 / (2 * math.pi * r0), tire.n_modes)
+    options = {"workers": gc.workers or _cpu_count(), "shard": gc.shard, "progress": gc.progress,
+               "mlflow": dataclasses.asdict(gc.mlflow)}
+    return job, options
+
+
+def _check_contact(job: DriveJob) -> None:
+    """The heaviest wheel load (braking or accelerating at 1 g) at the lowest cold pressure."""
+    load = job.vehicle.max_wheel_load_N(GRAVITY_M_S2)
+    p = job.drive_plan.cold_kPa[0]
+    var = job.tyre_plan.stiffness_variation_pct
+    soft = {f: getattr(job.tire, f) * (1 - var[f] / 100) for f in ("k_w", "E")}
+    wear = np.array([job.wear_levels_mm[0], job.wear_levels_mm[-1]]) * 1e-3
+    try:
+        simulate_batch(job.tire, load, p * 1e3, job.drive_plan.max_speed_kmh / 3.6, 0.0, wear,
+                       n_angles=2 * job.tire.n_modes + 2, **soft)
+    except ValueError as err:
+        raise ConfigError(f"vehicle.mass_kg = {job.vehicle.mass_kg:g} kg gives wheel loads up to "
+                          f"{load:.0f} N, too high for pressure.cold_kPa.min = {p:g} kPa: {err}") from None

@@ -1,0 +1,140 @@
+"""One shard of a drive dataset: tyres, drives, vehicle forces, slip inversion, physics, sensor.
+
+For the shard's drives (:meth:`DriveJob.shard_rows`), vectorised over all their revolutions:
+
+1. the tyre table (:meth:`TyrePlan.table`) and the drives (:meth:`DrivePlan.draw`);
+2. per revolution, the instrumented wheel's F_z and demanded F_x (:class:`Vehicle`);
+3. the slip ratio for that F_x (:mod:`learn.dataset.slip`: one F_x(kappa) table per drive,
+   then Newton / bisection steps that simulate only the traces not yet within the tolerance;
+   each trace keeps the strain of its final slip ratio);
+4. the sensor (:class:`SensorModel`) per drive, from ``SeedSequence(seed, (4, drive_id))``,
+   with the tyre's gauge gain and offset; drift, jitter and noise per revolution.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+
+from physics import simulate_batch
+
+from .drive_job import DriveJob
+from .drives import PRESSURE_STATES
+from .job import PHYSICS_LABELS
+from .sampling import REGIMES, STIFFNESS
+from .sensor import SENSOR_LABEL_UNITS
+from .slip import solve, tabulate
+from .storage import ShardWriter
+
+__all__ = ["generate_drive_shard", "REGIME_FX_OVER_FZ"]
+
+#: |F_x demand / F_z| up to which a revolution counts as cruising [-] (about |kappa| = 0.003).
+REGIME_FX_OVER_FZ = 0.05
+_TYRE_FIELDS = ("unitire_n", "unitire_lambda", "unitire_skew", "zeta")
+
+
+def _tyre_inputs(tyres, rows) -> dict:
+    """Per-trace :func:`physics.simulate_batch` tyre keywords for tyre rows ``rows``."""
+    out = {k: tyres[k][rows] for k in _TYRE_FIELDS}
+    out.update({field: tyres[column][rows] for field, column in STIFFNESS.items()})
+    return out
+
+
+def generate_drive_shard(job: DriveJob, index: int) -> dict:
+    """Compute and write shard ``index`` (whole drives); return its record (deterministic)."""
+    from threadpoolctl import threadpool_limits
+
+    t0 = time.perf_counter()
+    first, n_drv = job.shard_rows(index)
+    tyres = job.tyre_plan.table(job.tire, job.sensor, job.seed, job.n_tyres)
+    drives, revs = job.drive_plan.draw(job.seed, np.arange(first, first + n_drv))
+    drv = revs["drive"]                                       # row in `drives` of each trace
+    tyre_of_drive = drives["drive_id"] // job.tyre_plan.drives_per_tyre
+    tyre = tyre_of_drive[drv]
+    load, demand = job.vehicle.instrumented(revs["speed_mps"], revs["accel_mps2"])
+    mu_s = revs["mu_s"]
+    ratio = tyres["mu_d_over_mu_s"][tyre]
+    n = len(drv)
+    inputs = {"load_N": load, "pressure_Pa": drives["pressure_kPa"][drv] * 1e3,
+              "speed_mps": revs["speed_mps"], "wear_m": tyres["wear_mm"][tyre] * 1e-3,
+              "mu_s": mu_s, "mu_d": mu_s * ratio, **_tyre_inputs(tyres, tyre)}
+    clean = np.empty((n, job.n_angles))
+    extra = {k: np.empty(n) for k in PHYSICS_LABELS}
+
+    def evaluate(rows, kappa):
+        res = simulate_batch(job.tire, slip_ratio=kappa, n_angles=job.n_angles, load_grid=job.load_grid,
+                             **{k: v[rows] for k, v in inputs.items()})
+        clean[rows] = res.strain
+        for column, (attr, scale) in PHYSICS_LABELS.items():
+            extra[column][rows] = getattr(res, attr) * scale
+        return res.Fx_N
+
+    with threadpool_limits(1):
+        slip = _solve_slip(job, drives, tyres, tyre_of_drive, drv, load, mu_s, demand, evaluate, inputs)
+    labels = _labels(job, drives, revs, tyres, tyre, load, demand, slip, inputs, extra)
+    sensor_cols = []
+    with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean) as w:
+        for i, d in enumerate(drives["drive_id"]):  # per drive: its own seed, one gauge per tyre
+            rows = np.flatnonzero(drv == i)  # contiguous: revolutions are drive by drive
+            if rows.size == 0:
+                continue
+            rng = np.random.default_rng(np.random.SeedSequence(job.seed, spawn_key=(4, int(d))))
+            t = tyre_of_drive[i]
+            w.strain[rows], drawn = job.sensor.apply(
+                clean[rows], extra["omega_rad_s"][rows], rng, band_limit=job.tire.n_modes,
+                gain=np.full(rows.size, tyres["sensor_gain"][t]),
+                offset=np.full(rows.size, tyres["sensor_offset_ue"][t] * 1e-6))
+            sensor_cols.append(drawn)
+        if job.store_clean:
+            w.clean[:] = clean
+        for k in SENSOR_LABEL_UNITS:
+            labels[k] = np.concatenate([np.empty(0)] + [s[k] for s in sensor_cols])
+        w.labels = labels
+        w.extra = {"compute_s": round(time.perf_counter() - t0, 4), "n_drives": int(n_drv),
+                   "slip_evaluations": int(slip["evaluations"].sum())}
+    return w.record
+
+
+def _solve_slip(job, drives, tyres, tyre_of_drive, drv, load, mu_s, demand, evaluate, inputs):
+    """One F_x(kappa) table per drive (its tyre at its pressure), then :func:`solve`."""
+    n_drv = len(drives["drive_id"])
+    lo, hi, speed = np.empty(n_drv), np.empty(n_drv), np.empty(n_drv)
+    static = job.vehicle.instrumented(10.0, 0.0)[0][0]
+    for i in range(n_drv):  # per drive (not per trace): the load range and a reference speed
+        m = drv == i
+        lo[i], hi[i] = (load[m].min(), load[m].max()) if m.any() else (static, static)
+        speed[i] = inputs["speed_mps"][m].mean() if m.any() else 10.0
+    t = tyre_of_drive
+    groups = {"pressure_Pa": drives["pressure_kPa"] * 1e3, "speed_mps": speed,
+              "wear_m": tyres["wear_mm"][t] * 1e-3, "mu_d": tyres["mu_d_over_mu_s"][t], **_tyre_inputs(tyres, t)}
+    table = tabulate(job.tire, groups, lo, hi, load_grid=job.load_grid)
+    if len(drv) == 0:
+        return {k: np.empty(0) for k in ("slip_ratio", "Fx_N", "saturated", "evaluations")}
+    return solve(table, drv, load, mu_s, demand, evaluate, job.slip_tolerance_N, job.slip_max_iterations)
+
+
+def _labels(job, drives, revs, tyres, tyre, load, demand, slip, inputs, extra) -> pd.DataFrame:
+    drv = revs["drive"]
+    names = [name for name, _ in job.drive_plan.cycles]
+    ratio = demand / load
+    regime = np.where(ratio > REGIME_FX_OVER_FZ, 1, np.where(ratio < -REGIME_FX_OVER_FZ, 2, 0))
+    frame = pd.DataFrame({
+        "tyre_id": tyres["tyre_id"][tyre], "drive_id": drives["drive_id"][drv],
+        "revolution": revs["revolution"], "time_s": revs["time_s"],
+        "cycle": pd.Categorical.from_codes(drives["cycle"][drv], categories=names),
+        "cycle_time_s": revs["cycle_time_s"], "distance_m": revs["distance_m"],
+        "wear_level": tyres["wear_level"][tyre], "wear_mm": tyres["wear_mm"][tyre],
+        "tread_depth_mm": tyres["tread_depth_mm"][tyre], "load_N": load,
+        "pressure_kPa": drives["pressure_kPa"][drv],
+        "pressure_state": pd.Categorical.from_codes(drives["pressure_state"][drv], categories=PRESSURE_STATES),
+        "speed_kmh": revs["speed_mps"] * 3.6, "accel_mps2": revs["accel_mps2"], "Fx_demand_N": demand,
+        "slip_ratio": slip["slip_ratio"], "slip_saturated": slip["saturated"].astype(bool),
+        "regime": pd.Categorical.from_codes(regime, categories=REGIMES),
+        "road_section": revs["road_section"], "mu_s": inputs["mu_s"], "mu_d": inputs["mu_d"],
+        **{k: tyres[k][tyre] for k in ("unitire_n", "unitire_lambda", "unitire_skew", "zeta")},
+        **{column: tyres[column][tyre] for column in STIFFNESS.values()},
+        **extra,
+    })
+    return frame
