@@ -4,6 +4,7 @@
     python scripts/generate.py n_traces=100000 out_dir=data/x   # any key of conf/generate.yaml
     python scripts/generate.py verify=data/strain-default       # checksums; exit 1 if corrupted
     python scripts/generate.py -m hydra/launcher=slurm shard='range(0,13)' ...  # cluster jobs
+    python scripts/generate.py --config-name generate_drives out_dir=DIR n_drives=N seed=S  # drives
 
 Re-running a command skips complete shards and finishes an interrupted run.
 """

@@ -6,6 +6,6 @@ uses: it never imports models, experiments or deployment.
 >>> from learn.dataset import open_dataset      # the reader (numpy, pandas only)
 """
 
-from .reader import ShardedArray, StrainDataset, open_dataset
+from .reader import ShardedArray, StrainDataset, drive_index, open_dataset
 
-__all__ = ["ShardedArray", "StrainDataset", "open_dataset"]
+__all__ = ["ShardedArray", "StrainDataset", "open_dataset", "drive_index"]

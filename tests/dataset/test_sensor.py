@@ -97,3 +97,24 @@ def test_negative_levels_are_rejected(key):
     cfg[key] = -1.0
     with pytest.raises(ConfigError, match=f"sensor.{key}"):
         SensorModel.from_config(cfg)
+
+
+def test_given_gain_and_offset_are_used_and_not_drawn(clean):
+    """One gauge per tyre: gain and offset come in, the per-revolution terms are still drawn."""
+    s = SensorModel(gain_error_pct_rms=2.0, offset_ue_rms=30.0, drift_ue_rms=10.0, trigger_jitter_deg_rms=0.2)
+    gain, offset = np.full(400, 1.013), np.full(400, -25e-6)
+    m, lab = s.apply(clean, np.full(400, 50.0), np.random.default_rng(1), gain=gain, offset=offset)
+    np.testing.assert_array_equal(lab["sensor_gain"], gain)
+    np.testing.assert_allclose(lab["sensor_offset_ue"], -25.0)
+    assert np.std(lab["sensor_drift_ue"]) > 5 and np.std(lab["trigger_jitter_deg"]) > 0.1
+    ramp = np.arange(K) / K - 0.5
+    no_jitter = SensorModel(drift_ue_rms=10.0, gain_error_pct_rms=2.0, offset_ue_rms=30.0)
+    m2, lab2 = no_jitter.apply(clean, np.full(400, 50.0), np.random.default_rng(1), gain=gain, offset=offset)
+    expect = 1.013 * clean - 25e-6 + 1e-6 * lab2["sensor_drift_ue"][:, None] * ramp
+    np.testing.assert_allclose(m2, expect, rtol=0, atol=1e-9)
+    # Without them the drawn gain and offset are those of the documented distribution.
+    g, o = s.gain_offset(np.array([1.0, -2.0]), np.array([0.5, 0.0]))
+    np.testing.assert_allclose(g, [1.02, 0.96])
+    np.testing.assert_allclose(o, [15e-6, 0.0])
+    with pytest.raises(ValueError, match="both"):
+        s.apply(clean, np.full(400, 50.0), np.random.default_rng(1), gain=gain)
