@@ -25,7 +25,7 @@ from .job import PHYSICS_LABEL_UNITS, _cpu_count
 from .sampling import LABEL_UNITS
 from .schema import load_drives
 from .sensor import SENSOR_LABEL_UNITS, SensorModel
-from .vehicle import GRAVITY_M_S2, Vehicle
+from .vehicle import GRAVITY_M_S2, WHEELS, Vehicle
 
 __all__ = ["DRIVES_ALGORITHM_VERSION", "DRIVE_LABEL_UNITS", "DriveJob", "build_drive_job"]
 
@@ -123,6 +123,8 @@ class DriveJob:
             "drives_per_wear_level": {f"{w:g}": int(c) for w, c in per_drive.value_counts().sort_index().items()},
             "tyres_per_wear_level": {f"{w:g}": int(c) for w, c in per_tyre.value_counts().sort_index().items()},
             "vehicle": dataclasses.asdict(self.vehicle),
+            "static_wheel_loads_N": dict(zip(WHEELS, self.vehicle.wheel_loads_N(0.0)[:, 0].round(3).tolist(),
+                                             strict=True)),
             "cycles": {n: w for n, w in self.drive_plan.cycles},
             "slip": {"tolerance_N": self.slip_tolerance_N,
                      "saturated_traces": int(labels["slip_saturated"].sum())},

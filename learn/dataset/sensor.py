@@ -1,7 +1,9 @@
 """Strain-gauge sensor model: what the liner gauge and its electronics add to a clean trace.
 
 For a clean liner strain eps(phi) on the fixed angle grid phi_j = -pi + 2 pi j / K [rad], each
-trace gets its own sensor (every trace is an independent tyre + sensor instance):
+trace gets its own sensor (every trace is an independent tyre + sensor instance; in the drive
+layout the gain and offset are passed in, one gauge per tyre, and the rest is drawn per
+revolution):
 
     m(phi) = (1 + g) eps(phi + delta) + o + d ((phi + pi) / (2 pi) - 1/2) + noise
 

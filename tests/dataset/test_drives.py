@@ -186,9 +186,14 @@ def test_low_friction_saturates_and_says_so(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["slip"]["saturated_traces"] == int(sat.sum())
 
 
-def test_the_reader_tells_the_layouts_apart(tiny_dataset):
+def test_the_reader_reads_both_layouts(tiny_dataset, tiny_drive_dataset):
     assert tiny_dataset.layout == "traces"
     with pytest.raises(ValueError, match="drive dataset"):
         tiny_dataset.drives()
     with pytest.raises(ValueError, match="drive_id"):
         drive_index(tiny_dataset.labels)
+    ds = tiny_drive_dataset
+    assert ds.layout == "drives" and ds.manifest["n_tyres"] == 2 and len(ds.drives()) == 4
+    rows = ds.drives()[3]
+    np.testing.assert_array_equal(ds.strain[rows], np.asarray(ds.strain)[rows])  # fancy index = full read
+    assert ds.strain[rows].shape == (len(rows), 256) and ds.labels.tyre_id.iloc[rows].eq(1).all()
