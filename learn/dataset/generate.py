@@ -13,6 +13,10 @@
 Data depend only on the data-defining config (tyre, sampling, sensor, storage, n_traces,
 seed): each shard is computed by one single-threaded process from its own seeds, so the bytes
 are the same for any ``workers`` and any interruption pattern on the same machine and software.
+
+The same steps make the drive layout (``conf/generate_drives.yaml``, ``layout: drives``):
+:func:`learn.dataset.drive_job.build_drive_job` checks it, and a shard of whole drives is made by
+:func:`learn.dataset.drive_shard.generate_drive_shard`.
 """
 
 from __future__ import annotations
