@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from physics import TireParameters, simulate_batch
 
@@ -110,18 +111,23 @@ class DriveJob:
         start = index * self.drives_per_shard
         return start, min(self.drives_per_shard, self.n_drives - start)
 
+    def tyre_table(self, n_tyres: int | None = None) -> dict:
+        """Per-tyre columns of the first ``n_tyres`` tyres (default all; a prefix is the same)."""
+        return self.tyre_plan.table(self.tire, self.sensor, self.seed, n_tyres or self.n_tyres)
+
     def manifest_fields(self, labels) -> dict:
         """Layout-specific manifest entries: counts of tyres, drives and traces."""
-        per_drive = labels.groupby("drive_id")["wear_mm"].first()
-        per_tyre = labels.groupby("tyre_id")["wear_mm"].first()
+        wear = self.tyre_table()["wear_mm"]
+        per_tyre = pd.Series(wear).value_counts().sort_index()
+        per_drive = pd.Series(wear[np.arange(self.n_drives) // self.tyre_plan.drives_per_tyre]).value_counts()
         return {
             "layout": "drives", "n_traces": int(len(labels)), "n_drives": self.n_drives,
-            "n_tyres": int(labels["tyre_id"].nunique()), "drives_per_shard": self.drives_per_shard,
+            "n_tyres": self.n_tyres, "drives_per_shard": self.drives_per_shard,
             "drives_per_tyre": self.tyre_plan.drives_per_tyre,
             "wear_levels_mm": list(self.wear_levels_mm),
             "counts_per_wear_level": {f"{w:g}": int(c) for w, c in labels.groupby("wear_mm").size().items()},
-            "drives_per_wear_level": {f"{w:g}": int(c) for w, c in per_drive.value_counts().sort_index().items()},
-            "tyres_per_wear_level": {f"{w:g}": int(c) for w, c in per_tyre.value_counts().sort_index().items()},
+            "drives_per_wear_level": {f"{w:g}": int(c) for w, c in per_drive.sort_index().items()},
+            "tyres_per_wear_level": {f"{w:g}": int(c) for w, c in per_tyre.items()},
             "vehicle": dataclasses.asdict(self.vehicle),
             "static_wheel_loads_N": dict(zip(WHEELS, self.vehicle.wheel_loads_N(0.0)[:, 0].round(3).tolist(),
                                              strict=True)),
@@ -135,7 +141,7 @@ class DriveJob:
         """Data-card bullet lines for this layout."""
         p = self.drive_plan
         return [
-            f"- layout: drives; {self.n_drives} drives of {p.duration_s:g} s on {labels['tyre_id'].nunique()} "
+            f"- layout: drives; {self.n_drives} drives of {p.duration_s:g} s on {self.n_tyres} "
             f"tyres ({self.tyre_plan.drives_per_tyre} drives per tyre, one wear level each), "
             f"{len(labels)} revolutions at {p.revolution_rate_Hz:g} Hz, {self.n_shards} shard(s)",
             f"- cycles: {', '.join(f'{n} ({w:.0%})' for n, w in p.cycles)}; instrumented wheel "

@@ -48,10 +48,10 @@ def generate_drive_shard(job: DriveJob, index: int) -> dict:
 
     t0 = time.perf_counter()
     first, n_drv = job.shard_rows(index)
-    tyres = job.tyre_plan.table(job.tire, job.sensor, job.seed, job.n_tyres)
     drives, revs = job.drive_plan.draw(job.seed, np.arange(first, first + n_drv))
     drv = revs["drive"]                                       # row in `drives` of each trace
     tyre_of_drive = drives["drive_id"] // job.tyre_plan.drives_per_tyre
+    tyres = job.tyre_table(int(tyre_of_drive.max()) + 1)     # tyres up to this shard's last
     tyre = tyre_of_drive[drv]
     load, demand = job.vehicle.instrumented(revs["speed_mps"], revs["accel_mps2"])
     mu_s = revs["mu_s"]
