@@ -9,7 +9,9 @@ generate_drives``) and a trained per-trace CNN with a Gaussian-NLL head, and
 3. trains the learned pooling (:class:`learn.models.drive.DriveSetNet`) on random sub-drives of
    the other training-level tyres;
 4. evaluates both on tyres at the held-out levels (interpolation, extrapolation), for the drive
-   prefixes of 60, 300, 600 and 1800 s: RMSE per drive [mm], 90 % interval coverage.
+   prefixes of 60, 300, 600 and 1800 s: RMSE per drive [mm], 90 % interval coverage, and the
+   drive-level Cramér-Rao bound (:mod:`learn.dataset.information`; median over ``bound_drives``
+   drives of the set at the default duration) with the efficiency RMSE / bound.
 
 No drive of a held-out wear level reaches calibration, training or model selection.
 """
@@ -20,6 +22,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from ..dataset.information import dataset_drive_bound
 from ..models.artifacts import predict_cnn
 from ..models.drive import DriveFusion, DriveSetNet
 from .splits import wear_levels_mm
@@ -103,7 +106,7 @@ def _learned_per_drive(pool: DriveSetNet, embed, rows, labels) -> pd.DataFrame:
 
 
 def evaluate_drives(ds, net, heldout_levels_mm: dict, train_levels_mm, *, duration_s: float = 600,
-                    seed: int = 0, drive_set_steps: int = 1500) -> dict:
+                    seed: int = 0, drive_set_steps: int = 1500, bound_drives: int = 5) -> dict:
     """The ``drives`` section of the report (see module doc) plus the fitted estimators.
 
     Returns ``{"report": {...}, "fusion": DriveFusion, "drive_set": DriveSetNet, "per_drive": frame}``.
@@ -153,7 +156,11 @@ def evaluate_drives(ds, net, heldout_levels_mm: dict, train_levels_mm, *, durati
                 by_model.setdefault(name, {})[str(d)] = drive_metrics(frame)
             by_duration[str(d)] = by_model["fusion"][str(d)]["tread_depth_rmse_mm"]
         key = str(int(duration_s))
-        report[set_name] = {**by_model["fusion"][key], "by_duration_s": by_duration,
+        full = _prefix(lab, rows, duration_s)
+        chosen = rng.permutation(np.unique(drive[full]))[:bound_drives]
+        bound = float(np.median([dataset_drive_bound(ds, full[drive[full] == d]) for d in chosen]))
+        report[set_name] = {**by_model["fusion"][key], "by_duration_s": by_duration, "bound_mm": bound,
+                            "efficiency": by_model["fusion"][key]["tread_depth_rmse_mm"] / bound,
                             "by_model": {m: v[key]["tread_depth_rmse_mm"] for m, v in by_model.items()},
                             "by_model_duration_s": {m: {k: x["tread_depth_rmse_mm"] for k, x in v.items()}
                                                     for m, v in by_model.items()},

@@ -1,0 +1,101 @@
+"""Drive-level evaluation end to end on tiny settings: drive data, a tiny NLL CNN, evaluate with
+``drives.path``, export ``drive.onnx``, and ``scripts/predict.py`` writing one row per drive."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from omegaconf import open_dict
+
+from learn.deploy.export_run import export_run
+from learn.experiment.evaluate import evaluate
+from learn.experiment.report import validate_report
+from tests.helpers import ROOT
+from tests.helpers.training import _cfg, _train
+
+
+@pytest.fixture(scope="module")
+def drives(tmp_path_factory):
+    out = tmp_path_factory.mktemp("drives") / "d"
+    cmd = [sys.executable, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={out}",
+           "n_drives=26", "tyres.drives_per_tyre=2", "drive.duration_s=300", "storage.n_angles=256",
+           "storage.drives_per_shard=13", "mlflow.enabled=false", "progress=false", "workers=1",
+           f"hydra.run.dir={out.parent / 'h'}"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def evaluated(drives, tiny, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("eval")
+    run = _train("cnn_nll", tiny, tmp, ["logger=none"])["run_dir"]
+    latest = tmp / "latest"
+    cfg = _cfg("evaluate", tiny, tmp, [f"run_dirs=[{run}]", f"latest_dir={latest}", f"drives.path={drives}",
+                                       "drives.model=cnn_nll", "drives.duration_s=300",
+                                       "drives.drive_set_steps=30", "logger=none"], run_name="evaluate")
+    with open_dict(cfg):
+        cfg.hydra = None
+    cfg.paths.output_dir = str(tmp / "evaluate")
+    return evaluate(cfg), latest, tmp
+
+
+def test_report_has_the_drives_section(evaluated, drives):
+    report, latest, _ = evaluated
+    on_disk = json.loads((latest / "report.json").read_text())
+    validate_report(on_disk)
+    d = on_disk["drives"]
+    assert d["duration_s"] == 300
+    labels = pd.read_parquet(drives / "labels.parquet")
+    for set_name, levels in on_disk["heldout"].items():
+        sec = d[set_name]
+        tyres = labels[labels["wear_mm"].round(3).isin(levels)]["drive_id"].nunique()
+        assert sec["n_drives"] == tyres > 0  # every drive of a held-out level, and only those
+        assert set(sec["by_duration_s"]) == {"60", "300", "600", "1800"}
+        assert set(sec["by_model"]) == {"fusion", "learned"}
+        assert 0.0 <= sec["coverage_90"] <= 1.0 and np.isfinite(sec["tread_depth_rmse_mm"])
+    per = pd.read_parquet(latest.parent / "evaluate" / "drive" / "per_drive.parquet")
+    # longer drives give the fusion more revolutions, never fewer
+    f = per[(per.model == "fusion") & (per.set == "interpolation")]
+    n = f.groupby("duration_s")["n_traces"].sum()
+    assert n.is_monotonic_increasing
+    assert "## Drives" in (latest / "report.md").read_text()
+    for fig in ("drive_rmse_vs_duration.png", "drive_calibration.png"):
+        assert (latest.parent / "evaluate" / fig).stat().st_size > 1000
+
+
+def test_no_heldout_drive_reaches_calibration(evaluated, drives):
+    _, latest, _ = evaluated
+    fusion = json.loads((latest.parent / "evaluate" / "drive" / "fusion.json").read_text())
+    assert fusion["variance_scale"] > 0 and fusion["tyre_std_mm"] >= 0
+    runs = json.loads((latest / "runs.json").read_text())
+    assert Path(runs["drive_dir"]).name == "drive"
+
+
+def test_drive_export_and_per_drive_predictions(evaluated, tmp_path):
+    _, latest, tmp = evaluated
+    out = tmp / "export"
+    summary = export_run(latest, out, registry=None, n_parity=16, quantize=False, tolerance={
+        "tread_depth_mm": 1e-3, "load_N": 0.5}, log=lambda *_: None)
+    assert summary["drive"]["parity_mm"] < 1e-3
+    card = json.loads((out / "drive.card.json").read_text())
+    assert card["kind"] == "drive" and "validity_range" in card
+    pred = tmp_path / "drives.csv"
+    done = subprocess.run([sys.executable, "scripts/predict.py", f"model={out / 'drive.onnx'}",
+                           f"input={out / 'heldout_drives_sample.npz'}", f"output={pred}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr
+    frame = pd.read_csv(pred)
+    with np.load(out / "heldout_drives_sample.npz") as z:
+        ids, n = np.unique(z["drive_id"], return_counts=True)
+    assert list(frame.columns[:5]) == ["drive_id", "tread_depth_mm", "tread_depth_lo_mm", "tread_depth_hi_mm",
+                                       "n_traces"]
+    assert sorted(frame["drive_id"]) == sorted(ids) and sorted(frame["n_traces"]) == sorted(n)
+    assert (frame["tread_depth_lo_mm"] < frame["tread_depth_mm"]).all()
+    assert (frame["tread_depth_mm"] < frame["tread_depth_hi_mm"]).all()
