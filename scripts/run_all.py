@@ -23,6 +23,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
+#: Drives of tyres outside the training spread (model mismatch): tyre-to-tyre stiffness spread,
+#: footprint shape ranges, gauge gain error and noise doubled; tyres at the held-out levels only.
+MISMATCH = ("n_drives=40", "seed=2492", "sampling.wear_levels_mm.values=[1.5,3.0,4.5,6.0]",
+            "sampling.stiffness_variation_pct.k_w_N_m2=10", "sampling.stiffness_variation_pct.k_v_N_m2=10",
+            "sampling.stiffness_variation_pct.E_Pa=10", "sampling.stiffness_variation_pct.k_x_N_m2=20",
+            "sampling.unitire_n.min=1.125", "sampling.unitire_n.max=3.375", "sampling.unitire_lambda.max=0.45",
+            "sensor.gain_error_pct_rms=2.0", "sensor.noise_ue_rms=10.0")
 
 
 def _run(cmd: list[str]) -> None:
@@ -55,9 +62,13 @@ def main(argv=None) -> int:
         _run([py, "scripts/generate.py", f"out_dir={data}", "progress=false",
               f"mlflow.tracking_uri={uri}", *args.generate])
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
-    if drives is not None and not (drives / "manifest.json").exists():
+    mismatch = None if drives is None else drives.with_name(drives.name + "-mismatch")
+    if drives is not None and not (drives / "manifest.json").exists():  # 30-minute drives
         _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={drives}",
-              "progress=false", f"mlflow.tracking_uri={uri}"])
+              "drive.duration_s=1800", "progress=false", f"mlflow.tracking_uri={uri}"])
+    if mismatch is not None and not (mismatch / "manifest.json").exists():
+        _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={mismatch}",
+              *MISMATCH, "progress=false", f"mlflow.tracking_uri={uri}"])
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
@@ -71,7 +82,7 @@ def main(argv=None) -> int:
     _run([py, "scripts/evaluate.py", f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
           f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
-          *([f"drives.path={drives}"] if drives is not None else [])])
+          *([f"drives.path={drives}", f"drives.robustness_path={mismatch}"] if drives is not None else [])])
     print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
     print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
     print(f"run directories: {base}")
