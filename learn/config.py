@@ -12,14 +12,23 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["CONF_DIR", "compose", "ConfigError", "check_keys", "number", "integer", "value_range",
+__all__ = ["CONF_DIR", "compose", "UserError", "ConfigError", "check_keys", "number", "integer", "value_range",
            "boolean", "to_container"]
 
 #: The project's Hydra config directory.
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
-class ConfigError(ValueError):
+class UserError(Exception):
+    """A problem with the user's input, settings, data or environment, not with the code.
+
+    The message is one line naming the parameter (or file) and what is valid; the command-line
+    apps print it as ``error: <message>`` and exit with status 2, without a traceback
+    (:func:`learn.cli.one_line_errors`). Every such error of the package derives from this class.
+    """
+
+
+class ConfigError(UserError, ValueError):
     """A configuration value is missing, unknown or out of range; the message names the key."""
 
 

@@ -5,7 +5,9 @@ file in the target's directory, named ``.<name>.<pid>.<random>.tmp<suffix>`` (un
 processes and threads; the target's suffix stays last, for writers that check or append it),
 which is renamed over the target with :func:`os.replace` only when writing succeeded. A reader
 therefore sees the old file or the new one, never a partial one, and two processes writing the
-same target never share a temporary file.
+same target never share a temporary file. ``atomic_write(path, exclusive=True)`` publishes the
+file only if ``path`` does not exist yet (a hard link, atomic: of two writers exactly one wins).
+:class:`FileLock` is the one ``fcntl.flock`` lock of the project (one writer per dataset).
 
 >>> import tempfile
 >>> d = Path(tempfile.mkdtemp())
@@ -17,18 +19,24 @@ same target never share a temporary file.
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import hashlib
 import json
 import os
 import re
 import secrets
-from collections.abc import Mapping
+import socket
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write", "is_temp_file", "write_json", "read_json", "json_default", "sha256_file",
-           "flatten", "package_version", "provenance", "TEMP_SUFFIX"]
+from .config import UserError
+
+__all__ = ["atomic_write", "is_temp_file", "temp_target", "remove_temp_files", "write_json", "read_json",
+           "json_default", "sha256_file", "flatten", "package_version", "provenance", "TEMP_SUFFIX",
+           "FileLock", "LockedError"]
 
 #: Suffix of every temporary file :class:`atomic_write` makes.
 TEMP_SUFFIX = ".tmp"
@@ -43,36 +51,77 @@ def temp_path(path: Path) -> Path:
 _TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}" + re.escape(TEMP_SUFFIX) + r"(\.[^.]*)?$")
 
 
+def temp_target(path: Path) -> tuple[str, int] | None:
+    """``(target name, writer pid)`` of a temporary file of :class:`atomic_write`, else None.
+
+    >>> temp_target(Path(".a.npz.4242.0123abcd.tmp.npz")), temp_target(Path(".notes.tmp"))
+    (('a.npz', 4242), None)
+    """
+    m = _TEMP_NAME.match(Path(path).name)
+    return (m["name"], int(m["pid"])) if m else None
+
+
 def is_temp_file(path: Path, pid: int | None = None) -> bool:
     """True for a temporary file of :class:`atomic_write` (of process ``pid`` when given).
 
     >>> is_temp_file(temp_path(Path("a.npz"))), is_temp_file(Path(".notes.tmp"))
     (True, False)
     """
-    m = _TEMP_NAME.match(Path(path).name)
-    return bool(m) and (pid is None or int(m["pid"]) == pid)
+    t = temp_target(path)
+    return t is not None and (pid is None or t[1] == pid)
+
+
+def remove_temp_files(directory: Path, pids: Iterable[int] | None = None,
+                      names: Callable[[str], bool] | None = None) -> list[Path]:
+    """Remove the temporary files in ``directory`` (not below) written by ``pids`` (None: any
+    writer) for targets whose name passes ``names`` (None: any); return the removed paths.
+
+    Only names of :func:`temp_path`'s pattern are candidates, never a user's own ``.x.tmp``.
+    """
+    directory = Path(directory)
+    pids = None if pids is None else set(pids)
+    removed = []
+    try:
+        entries = list(directory.iterdir())
+    except FileNotFoundError:
+        return removed
+    for p in entries:
+        t = temp_target(p)
+        if t is None or (pids is not None and t[1] not in pids) or (names is not None and not names(t[0])):
+            continue
+        p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
 
 
 class atomic_write:  # noqa: N801 - used like open()
     """Context manager giving a unique temporary path next to ``path``; renamed on success only.
 
-    On an exception the temporary file is removed and the target
-    is left as it was.
+    On an exception (in the block, or in the final rename, e.g. ``path`` is a directory) the
+    temporary file is removed and the target is left as it was. With ``exclusive=True`` the
+    file is published only if ``path`` does not exist (:class:`FileExistsError` otherwise):
+    of two processes creating the same file at once, exactly one succeeds, and ``path`` is
+    never seen half-written.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, exclusive: bool = False):
         self.path = Path(path)
         self.tmp = temp_path(self.path)
+        self.exclusive = exclusive
 
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
+        try:
+            if exc_type is None:
+                if self.exclusive:
+                    os.link(self.tmp, self.path)  # atomic; FileExistsError when present
+                else:
+                    os.replace(self.tmp, self.path)
+        finally:
+            self.tmp.unlink(missing_ok=True)  # gone after a replace; removed in every other case
         return False
 
 
@@ -87,9 +136,12 @@ def json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def write_json(path, obj) -> Path:
-    """Write ``obj`` as indented, key-sorted JSON, atomically; returns the path."""
-    with atomic_write(path) as tmp:
+def write_json(path, obj, exclusive: bool = False) -> Path:
+    """Write ``obj`` as indented, key-sorted JSON, atomically; returns the path.
+
+    ``exclusive``: only if ``path`` does not exist yet (else :class:`FileExistsError`).
+    """
+    with atomic_write(path, exclusive=exclusive) as tmp:
         tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=json_default) + "\n")
     return Path(path)
 
@@ -97,6 +149,65 @@ def write_json(path, obj) -> Path:
 def read_json(path):
     """Parsed JSON of ``path``."""
     return json.loads(Path(path).read_text())
+
+
+class LockedError(UserError):
+    """A lock is held by another process (the message names the file and the holder)."""
+
+
+class FileLock:
+    """An ``fcntl.flock`` lock on ``path`` (created if absent), exclusive or shared.
+
+    Never waits unless ``blocking``: a lock held elsewhere raises :class:`LockedError` naming
+    ``what``, the lock file and, for an exclusive holder, its host and pid. The lock goes with
+    the process (closed descriptor, exit, ``kill -9``), so a dead writer never blocks anyone.
+    The file itself is left in place (removing a lock file races with its next user).
+
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / ".lock"
+    >>> with FileLock(p, what="the dataset"):
+    ...     FileLock(p, what="the dataset").acquire()
+    Traceback (most recent call last):
+    ...
+    learn.io.LockedError: the dataset is locked by another process ...
+    """
+
+    def __init__(self, path, shared: bool = False, blocking: bool = False, what: str = "this file"):
+        self.path, self.shared, self.blocking, self.what = Path(path), shared, blocking, what
+        self._fd = None
+
+    def acquire(self) -> FileLock:
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        mode = (fcntl.LOCK_SH if self.shared else fcntl.LOCK_EX) | (0 if self.blocking else fcntl.LOCK_NB)
+        try:
+            fcntl.flock(fd, mode)
+        except OSError as err:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip()
+            os.close(fd)
+            if err.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+            by = f" ({holder})" if holder else ""
+            raise LockedError(f"{self.what} is locked by another process{by} (lock file {self.path}); "
+                              "wait for it to finish, then re-run") from None
+        if not self.shared:  # say who holds it, for the message of the next one
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            if not self.shared:
+                os.ftruncate(self._fd, 0)
+            os.close(self._fd)  # closing releases the flock
+            self._fd = None
+
+    def __enter__(self) -> FileLock:
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
 
 
 def sha256_file(path, chunk: int = 1 << 22) -> str:

@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import ConfigError
 from .io import atomic_write, flatten
 
-__all__ = ["DEFAULT_TRACKING_URI", "tracking_uri", "experiment_id", "mlflow_run", "params",
+__all__ = ["DEFAULT_TRACKING_URI", "tracking_uri", "check_store", "experiment_id", "mlflow_run", "params",
            "lightning_logger", "mlflow_dataset", "log_dataset_input", "log_generation",
            "log_metrics", "log_model", "register_onnx"]
 
@@ -46,6 +47,67 @@ def tracking_uri(configured: str | None = None) -> str:
     if uri.startswith("file:") or "://" in uri:
         return uri
     return Path(uri).resolve().as_uri()
+
+
+def check_store(configured: str | None, key: str, off: str = "", timeout_s: float = 5.0) -> str:
+    """Check, before any work, that the tracking store of ``configured`` can be used; return its URI.
+
+    An HTTP(S) server must answer within ``timeout_s`` (no retries); a sqlite or file store's
+    directory must exist and be writable, and the store must open. Raises
+    :class:`learn.config.ConfigError` naming ``key`` (or ``MLFLOW_TRACKING_URI`` when the URI
+    came from there) and ``off``, the setting that turns tracking off.
+    """
+    from urllib.parse import urlparse
+
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    source = key if configured else ("MLFLOW_TRACKING_URI" if env else f"{key} (default)")
+    uri = tracking_uri(configured)
+    hint = f"; fix it{f' or set {off}' if off else ''}"
+
+    def bad(why):
+        raise ConfigError(f"{source}={uri!r}: {why}{hint}")
+
+    scheme = urlparse(uri).scheme
+    if scheme in ("http", "https"):
+        import urllib.error
+        import urllib.request
+
+        try:
+            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s):
+                pass
+        except urllib.error.HTTPError:
+            pass  # the server answered
+        except (urllib.error.URLError, OSError) as err:
+            bad(f"the tracking server is not reachable ({getattr(err, 'reason', err)})")
+        return uri
+    if scheme in ("sqlite", "file"):
+        local = Path(uri[len("sqlite:///"):]) if scheme == "sqlite" else Path(urlparse(uri).path)
+        where = local.parent if scheme == "sqlite" else local
+        existing = next((p for p in [where, *where.parents] if p.exists()), None)
+        if scheme == "sqlite" and not where.is_dir():
+            bad(f"directory {where} does not exist")
+        if existing is None or not existing.is_dir() or not os.access(existing, os.W_OK):
+            bad(f"directory {existing or where} is not writable")
+        if scheme == "sqlite" and local.exists() and not (local.is_file() and os.access(local, os.R_OK | os.W_OK)):
+            bad(f"{local} is not a readable and writable file")
+    import mlflow
+
+    saved = {k: os.environ.get(k) for k in ("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "MLFLOW_HTTP_REQUEST_TIMEOUT")}
+    os.environ.update({"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0",
+                       "MLFLOW_HTTP_REQUEST_TIMEOUT": str(int(max(1, timeout_s)))})
+    try:
+        with _quiet():
+            mlflow.MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
+    except Exception as err:  # any store error: name the store, not MLflow's internals
+        lines = str(err).splitlines() or [""]
+        bad(f"the tracking store cannot be used ({type(err).__name__}: {lines[0][:200]})")
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return uri
 
 
 def experiment_id(name: str, artifact_location: str | None = None) -> str:

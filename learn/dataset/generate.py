@@ -2,13 +2,22 @@
 
 ``scripts/generate.py`` is a thin Hydra front end to :func:`run`. A run:
 
-1. checks the whole config (:func:`build_job`) and fails, naming the key, before any work;
-2. writes ``plan.json`` (or checks that an existing one has the same data-defining config);
-3. makes every shard that is not complete, each with its own seeds derived from
+1. checks the whole config (:func:`build_job`) and the MLflow store, and fails, naming the
+   key, before any work;
+2. takes the dataset's lock (``.generate.lock``: exclusive for a whole run, shared plus the
+   shard's own lock for ``shard=i``); a second writer is refused and changes nothing;
+3. creates ``plan.json`` exclusively (or checks that the existing one has the same
+   data-defining config; another one is refused);
+4. makes every shard that is not complete, each with its own seeds derived from
    ``(seed, shard index)``, on a local process pool (``workers``) or, with ``shard=i``, only
-   shard ``i`` (one job of a Hydra multirun on a cluster launcher);
-4. writes ``labels.parquet``, the figure, ``datacard.md`` and last ``manifest.json``, and logs
+   shard ``i`` (one job of a Hydra multirun on a cluster launcher), checking the free space
+   before each shard;
+5. writes ``labels.parquet``, the figure, ``datacard.md`` and last ``manifest.json``, and logs
    one MLflow run with the dataset as an input.
+
+Whatever happens, the run's own temporary files (its process's and its workers') are removed,
+and nobody else's; a whole run also removes those of dead writers of this dataset, which it can
+tell apart because every live writer holds the lock.
 
 Data depend only on the data-defining config (tyre, sampling, sensor, storage, n_traces,
 seed): each shard is computed by one single-threaded process from its own seeds, so the bytes
@@ -17,9 +26,9 @@ are the same for any ``workers`` and any interruption pattern on the same machin
 
 from __future__ import annotations
 
-import multiprocessing
+import json
+import os
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +37,27 @@ import pandas as pd
 from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
-from ..io import flatten, read_json, write_json
+from ..io import FileLock, flatten, read_json, remove_temp_files, temp_target, write_json
+from .integrity import check_files, read_manifest
 from .job import BLOCK, PHYSICS_LABELS, Job, build_job
 from .manifest import finalize
 from .reader import StrainDataset, open_dataset
 from .sampling import REGIMES, physics_inputs
-from .storage import FORMAT_VERSION, MANIFEST, PLAN, ShardWriter, shard_record, verify_dataset
+from .storage import (
+    FORMAT_VERSION,
+    LOCK,
+    MANIFEST,
+    PLAN,
+    DatasetError,
+    ShardWriter,
+    check_free_space,
+    is_dataset_file,
+    shard_bytes,
+    shard_lock_path,
+    shard_record,
+    verify_dataset,
+)
+from .workers import check_parent, run_pool
 
 __all__ = ["compose_config", "generate_shard", "run", "make_tiny_dataset"]
 
@@ -53,12 +77,14 @@ def generate_shard(job: Job, index: int) -> dict:
 
     t0 = time.perf_counter()
     start, n = job.shard_rows(index)
+    check_free_space(job.out_dir, shard_bytes(n, job.n_angles, job.store_clean), f"shard {index}")
     labels = job.plan.draw(job.tire, job.seed, start, n, index)
     inputs = physics_inputs(labels)
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
     rng = np.random.default_rng(np.random.SeedSequence(job.seed, spawn_key=(1, index)))
     sensor_labels = []
-    with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean) as w, \
+    with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean,
+                     before_commit=check_parent) as w, \
             threadpool_limits(1):
         for b in range(0, n, BLOCK):
             sl = slice(b, min(b + BLOCK, n))
@@ -81,21 +107,25 @@ def generate_shard(job: Job, index: int) -> dict:
 
 
 def _check_plan(job: Job) -> None:
-    """Write plan.json, or refuse an out_dir that holds another plan's data."""
+    """Create plan.json exclusively, or refuse an out_dir that holds another plan's data."""
     path = job.out_dir / PLAN
-    if path.exists():
-        old = read_json(path)
-        if old.get("plan_hash") != job.plan_hash:
-            diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
-            raise ConfigError(
-                f"out_dir {job.out_dir} holds a dataset made with a different configuration "
-                f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
-            )
+    try:
+        write_json(path, {"format_version": FORMAT_VERSION, "plan_hash": job.plan_hash,
+                          "config": job.data_config}, exclusive=True)
         return
-    write_json(path, {"format_version": FORMAT_VERSION, "plan_hash": job.plan_hash,
-                      "config": job.data_config})
-
-
+    except FileExistsError:
+        pass
+    try:
+        old = read_json(path)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise DatasetError(f"{path} is not valid JSON (corrupted); it defines what {job.out_dir} holds, "
+                           "so nothing is touched: choose another out_dir or delete it") from None
+    if old.get("plan_hash") != job.plan_hash:
+        diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
+        raise ConfigError(
+            f"out_dir {job.out_dir} holds a dataset made with a different configuration "
+            f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
+        )
 
 
 def _diff(old, new):
@@ -103,7 +133,30 @@ def _diff(old, new):
     return [f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys if old.get(k) != new.get(k)]
 
 
-def _make_shards(job: Job, pending: list[int], workers: int, progress: bool) -> None:
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def _remove_dead_writers_temps(out: Path) -> None:
+    """Temporary dataset files of writers that died (called only under the exclusive lock)."""
+    from .datacard import FIGURE
+
+    for d, names in ((out, is_dataset_file), (out / Path(FIGURE).parent, {Path(FIGURE).name}.__contains__)):
+        if not d.is_dir():
+            continue
+        dead = {t[1] for p in d.iterdir() if (t := temp_target(p)) is not None
+                and t[1] != os.getpid() and not _pid_alive(t[1])}
+        if dead:
+            remove_temp_files(d, dead, names=names)
+
+
+def _make_shards(job: Job, pending: list[int], workers: int, progress: bool, pids: set[int]) -> None:
     from tqdm.auto import tqdm
 
     bar = tqdm(total=sum(job.shard_rows(i)[1] for i in pending), unit="trace",
@@ -113,17 +166,34 @@ def _make_shards(job: Job, pending: list[int], workers: int, progress: bool) -> 
             for i in pending:
                 bar.update(generate_shard(job, i)["n_traces"])
             return
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx) as pool:
-            futures = [pool.submit(generate_shard, job, i) for i in pending]
-            remaining = set(futures)
-            while remaining:
-                done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
-                for f in done:
-                    if f.exception() is not None:
-                        pool.shutdown(cancel_futures=True)
-                        raise f.exception()
-                    bar.update(f.result()["n_traces"])
+        run_pool(generate_shard, job, pending, workers, lambda r: bar.update(r["n_traces"]), pids)
+
+
+def _verify(target: str, progress: bool) -> dict:
+    path = Path(target)
+    read_manifest(path)  # not a (complete) dataset: a usage error, not corruption
+    problems = verify_dataset(path, progress=progress)
+    for p in problems:
+        print(f"verify: {p}")
+    if problems:
+        print(f"verify: {target} is CORRUPTED ({len(problems)} problem(s)); delete the named shard's "
+              "shard-NNNNN.json record (for labels.parquet: manifest.json) and re-run the same "
+              "generate command to remake it")
+        raise SystemExit(1)
+    print(f"verify: {target} OK")
+    return {"status": "verified", "out_dir": target}
+
+
+def _manifest_of(out: Path, plan_hash: str) -> dict | None:
+    """The manifest if readable (None: absent or damaged, rewritten by this run); another plan's: refused."""
+    try:
+        manifest = read_manifest(out)
+    except DatasetError:
+        return None
+    if manifest.get("plan_hash") != plan_hash:
+        raise DatasetError(f"{out / MANIFEST} belongs to another configuration than {out / PLAN}; the "
+                           "directory is inconsistent and is left as it is: choose another out_dir")
+    return manifest
 
 
 def run(cfg) -> dict:
@@ -137,38 +207,55 @@ def run(cfg) -> dict:
     """
     plain = to_container(cfg)
     if isinstance(plain, dict) and plain.get("verify"):
-        problems = verify_dataset(Path(plain["verify"]), progress=bool(plain.get("progress", True)))
-        for p in problems:
-            print(f"verify: {p}")
-        if problems:
-            print(f"verify: {plain['verify']} is CORRUPTED ({len(problems)} problem(s)); delete the "
-                  "named shard's .json record and re-run the same generate command to remake it")
-            raise SystemExit(1)
-        print(f"verify: {plain['verify']} OK")
-        return {"status": "verified", "out_dir": plain["verify"]}
+        return _verify(str(plain["verify"]), bool(plain.get("progress", True)))
     job, options = build_job(plain)
+    if options["mlflow"].get("enabled"):
+        from ..tracking import check_store
+
+        check_store(options["mlflow"].get("tracking_uri"), "mlflow.tracking_uri")
     job.out_dir.mkdir(parents=True, exist_ok=True)
-    _check_plan(job)
+    shard = options["shard"]
+    pids = {os.getpid()}
+    try:
+        with FileLock(job.out_dir / LOCK, shared=shard is not None, what=f"out_dir {job.out_dir}"):
+            _check_plan(job)
+            if shard is not None:
+                with FileLock(shard_lock_path(job.out_dir, shard), blocking=True):
+                    return _run_shard(job, shard)
+            _remove_dead_writers_temps(job.out_dir)
+            return _run_all(job, options, pids)
+    finally:  # this run's own temporary files (a killed worker's too), nobody else's
+        remove_temp_files(job.out_dir, pids)
+        remove_temp_files(job.out_dir / "figures", pids)
+
+
+def _run_shard(job: Job, index: int) -> dict:
     summary = {"out_dir": str(job.out_dir), "n_traces": job.n_traces, "generated": 0,
                "seconds": 0.0, "traces_per_s": None}
-    if options["shard"] is not None:
-        index = options["shard"]
-        t0 = time.perf_counter()
-        if shard_record(job.out_dir, index, job.plan_hash) is None:
-            record = generate_shard(job, index)
-            summary["generated"] = record["n_traces"]
-        summary["seconds"] = time.perf_counter() - t0
-        print(f"shard {index} of {job.n_shards} complete in {job.out_dir}")
-        return {**summary, "status": "shard", "shard": index}
+    t0 = time.perf_counter()
+    if shard_record(job.out_dir, index, job.plan_hash) is None:
+        summary["generated"] = generate_shard(job, index)["n_traces"]
+    summary["seconds"] = time.perf_counter() - t0
+    print(f"shard {index} of {job.n_shards} complete in {job.out_dir}")
+    return {**summary, "status": "shard", "shard": index}
+
+
+def _run_all(job: Job, options: dict, pids: set[int]) -> dict:
+    summary = {"out_dir": str(job.out_dir), "n_traces": job.n_traces, "generated": 0,
+               "seconds": 0.0, "traces_per_s": None}
     pending = [i for i in range(job.n_shards) if shard_record(job.out_dir, i, job.plan_hash) is None]
-    manifest_path = job.out_dir / MANIFEST
-    if not pending and manifest_path.exists() and read_json(manifest_path).get("plan_hash") == job.plan_hash:
-        print(f"{job.out_dir} is already complete ({job.n_traces} traces); nothing to do")
-        return {**summary, "status": "complete"}
-    manifest_path.unlink(missing_ok=True)
+    manifest = _manifest_of(job.out_dir, job.plan_hash)
+    if not pending and manifest is not None:
+        try:
+            check_files(job.out_dir, manifest)
+            print(f"{job.out_dir} is already complete ({job.n_traces} traces); nothing to do")
+            return {**summary, "status": "complete"}
+        except DatasetError as err:
+            print(f"repairing {job.out_dir}: {err}")
+    (job.out_dir / MANIFEST).unlink(missing_ok=True)  # this plan's, incomplete or damaged
     t0 = time.perf_counter()
     if pending:
-        _make_shards(job, pending, options["workers"], options["progress"])
+        _make_shards(job, pending, options["workers"], options["progress"], pids)
     seconds = time.perf_counter() - t0
     generated = sum(job.shard_rows(i)[1] for i in pending)
     summary.update(generated=generated, seconds=seconds,

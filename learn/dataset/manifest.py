@@ -15,9 +15,9 @@ import time
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_write, is_temp_file, provenance, sha256_file, write_json
+from ..io import atomic_write, provenance, sha256_file, write_json
 from .job import PHYSICS_LABEL_UNITS, Job
-from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths, shard_record
+from .storage import FORMAT_VERSION, LABELS, MANIFEST, check_free_space, shard_paths, shard_record
 
 __all__ = ["finalize"]
 
@@ -33,6 +33,8 @@ def finalize(job: Job, options: dict, summary: dict) -> dict:
     missing = [i for i, r in enumerate(records) if r is None]
     if missing:
         raise RuntimeError(f"shards {missing} are not complete in {out}")
+    label_bytes = sum(r["files"][shard_paths(out, i)["labels"].name]["bytes"] for i, r in enumerate(records))
+    check_free_space(out, 2 * label_bytes + (1 << 20), f"{LABELS}, the data card and the manifest")
     frames = []
     for i in range(job.n_shards):
         f = pd.read_parquet(shard_paths(out, i)["labels"])
@@ -42,9 +44,6 @@ def finalize(job: Job, options: dict, summary: dict) -> dict:
     labels = pd.concat(frames, ignore_index=True)
     with atomic_write(out / LABELS) as tmp:
         labels.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
-    for stale in out.iterdir():  # temporary files left by killed runs of this dataset
-        if is_temp_file(stale):
-            stale.unlink(missing_ok=True)
     figure = datacard.example_figure(out, labels, job)
     card = datacard.write_datacard(out, labels, job, figure, summary)
     files = {LABELS: {"bytes": (out / LABELS).stat().st_size, "sha256": sha256_file(out / LABELS)}}

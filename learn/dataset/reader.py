@@ -7,6 +7,10 @@
 
 ``strain`` is memory-mapped shard by shard and opened lazily, so a :class:`StrainDataset` can be
 handed to DataLoader worker processes (it pickles as paths, never as data).
+
+Opening checks every shard's header (dtype, shape) and every file's size against the manifest
+and raises :class:`learn.dataset.storage.DatasetError` naming the file
+(:mod:`learn.dataset.integrity`); ``verify=True`` also checks the checksums (once per dataset).
 """
 
 from __future__ import annotations
@@ -17,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..io import read_json
-from .storage import FORMAT_VERSION, LABELS, MANIFEST, shard_paths
+from .integrity import check_files, read_manifest, verify_once
+from .storage import LABELS, DatasetError, shard_paths
 
 __all__ = ["ShardedArray", "StrainDataset", "open_dataset"]
 
@@ -55,7 +59,14 @@ class ShardedArray:
     def shards(self) -> list[np.memmap]:
         """The per-shard memory maps (n_i, n_columns)."""
         if self._maps is None:
-            self._maps = [np.load(p, mmap_mode="r") for p in self._paths]
+            maps = []
+            for p in self._paths:
+                try:
+                    maps.append(np.load(p, mmap_mode="r"))
+                except (OSError, ValueError) as err:  # changed on disk since the dataset was opened
+                    raise DatasetError(f"{p} cannot be memory-mapped ({type(err).__name__}: {err}); "
+                                       "the file is truncated or corrupted") from None
+            self._maps = maps
         return self._maps
 
     def __array__(self, dtype=None, copy=None):
@@ -137,38 +148,44 @@ class StrainDataset:
         return list(self.manifest["wear_levels_mm"])
 
 
-def open_dataset(path) -> StrainDataset:
+def open_dataset(path, verify: bool = False) -> StrainDataset:
     """Open a complete dataset directory (one with ``manifest.json``).
 
     Parameters
     ----------
     path : str or Path
         Dataset directory written by ``scripts/generate.py``.
+    verify : bool
+        Also check every file's SHA-256 (:func:`learn.dataset.integrity.verify_once`: once per
+        dataset until a file changes). Headers and sizes are always checked.
 
     Raises
     ------
     FileNotFoundError
-        If the directory has no manifest (generation not finished).
-    ValueError
-        If the format version is unknown or the labels do not match the strain rows.
+        If the directory has no manifest (generation not finished); also a ``DatasetError``.
+    DatasetError (a ValueError)
+        Naming the file: an unreadable manifest, an unknown format version, a shard whose
+        header or size does not match the manifest, unreadable labels, labels that do not
+        match the strain rows, or (``verify``) a checksum mismatch.
     """
     path = Path(path)
-    if not (path / MANIFEST).is_file():
-        raise FileNotFoundError(
-            f"{path} is not a complete dataset (no {MANIFEST}); run or re-run scripts/generate.py"
-        )
-    manifest = read_json(path / MANIFEST)
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"{path}: format_version {manifest.get('format_version')!r} is not "
-                         f"supported (expected {FORMAT_VERSION})")
+    manifest = read_manifest(path)
+    check_files(path, manifest)
+    if verify:
+        verify_once(path)
     counts = [s["n_traces"] for s in manifest["shards"]]
     k = manifest["n_angles"]
     strain = ShardedArray([shard_paths(path, s["index"])["strain"] for s in manifest["shards"]], counts, k)
     clean = None
     if manifest.get("store_clean"):
         clean = ShardedArray([shard_paths(path, s["index"])["clean"] for s in manifest["shards"]], counts, k)
-    labels = pd.read_parquet(path / LABELS)
+    try:
+        labels = pd.read_parquet(path / LABELS)
+    except Exception as err:  # pyarrow raises its own types for a corrupted file
+        raise DatasetError(f"{path / LABELS} cannot be read ({type(err).__name__}: "
+                           f"{str(err).splitlines()[0] if str(err) else ''}); the file is corrupted; "
+                           "re-run the generating command to rewrite it") from None
     if len(labels) != len(strain):
-        raise ValueError(f"{path}: {len(labels)} label rows for {len(strain)} strain rows")
+        raise DatasetError(f"{path / LABELS}: {len(labels)} label rows for {len(strain)} strain rows")
     phi = manifest["phi"]["start_rad"] + manifest["phi"]["step_rad"] * np.arange(k)
     return StrainDataset(path, strain, phi, labels, manifest, clean)

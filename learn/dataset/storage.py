@@ -2,6 +2,7 @@
 
 A dataset is a directory::
 
+    .generate.lock                the writers' lock (fcntl.flock; see below)
     plan.json                     the data-defining config and its hash (written first)
     shard-00000.strain.npy        float32 (n, n_angles) measured strain [-], np.save format
     shard-00000.clean.npy         float32 clean strain [-] (only with storage.store_clean)
@@ -15,29 +16,115 @@ A dataset is a directory::
 Every file is written under a unique temporary name in the same directory
 (:func:`learn.io.atomic_write`) and renamed with :func:`os.replace` once complete, so a reader
 never sees half a file. A shard is complete when
-its ``.json`` record exists: that file is renamed last. One process writes one shard, so shards
-can be made by any number of processes or machines at once.
+its ``.json`` record exists: that file is renamed last.
+
+Writers (``learn.dataset.generate``): a whole run holds an exclusive ``flock`` on
+``.generate.lock`` from start to finish; shard jobs of a cluster multirun (``shard=i``) hold it
+shared, plus an exclusive lock on their shard's ``.shard-NNNNN.lock``. So one run, or any number
+of shard jobs on distinct shards, writes a dataset at a time; anything else is refused.
+
+Every strain array is preallocated on disk (``posix_fallocate``) before it is memory-mapped, so
+a full disk is an ``ENOSPC`` error at the start of a shard, never a ``SIGBUS`` in the middle.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
 
+from ..config import UserError
 from ..io import read_json, sha256_file, temp_path, write_json
 
 __all__ = [
-    "FORMAT_VERSION", "MANIFEST", "PLAN", "LABELS", "shard_paths", "ShardWriter", "shard_record",
-    "verify_dataset",
+    "FORMAT_VERSION", "MANIFEST", "PLAN", "LABELS", "LOCK", "shard_paths", "shard_lock_path",
+    "ShardWriter", "shard_record", "verify_dataset", "is_dataset_file", "shard_bytes",
+    "check_free_space", "DatasetError", "DiskSpaceError", "LABEL_BYTES_PER_TRACE",
 ]
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 PLAN = "plan.json"
 LABELS = "labels.parquet"
+LOCK = ".generate.lock"
+#: Upper estimate of a shard's labels.parquet per trace [bytes] (about 30 float columns).
+LABEL_BYTES_PER_TRACE = 512
+_NPY_HEADER_BYTES = 128
+_DATASET_FILE = re.compile(r"^(shard-\d{5}\.(strain\.npy|clean\.npy|labels\.parquet|json)|"
+                           r"labels\.parquet|manifest\.json|plan\.json|datacard\.md|\.verified\.json)$")
+
+
+class DatasetError(UserError, ValueError):
+    """A dataset directory that cannot be used as it is; the message names the file and the fix."""
+
+
+class DiskSpaceError(UserError, OSError):
+    """Not enough free space for a shard (or the disk filled up while writing one)."""
+
+
+def is_dataset_file(name: str) -> bool:
+    """True for the name of a file a generation run writes (``shard-00003.json``, ``plan.json``)."""
+    return bool(_DATASET_FILE.match(name))
+
+
+def shard_bytes(n_traces: int, n_angles: int, store_clean: bool) -> int:
+    """Disk space a shard needs [bytes]: its arrays, an upper estimate of its labels, the record."""
+    arrays = (2 if store_clean else 1) * (_NPY_HEADER_BYTES + 4 * n_traces * n_angles)
+    return arrays + LABEL_BYTES_PER_TRACE * n_traces + 16_384
+
+
+def check_free_space(directory: Path, needed: int, what: str) -> None:
+    """Raise :class:`DiskSpaceError` naming ``directory`` unless ``needed`` bytes are free there."""
+    free = shutil.disk_usage(directory).free
+    if free < needed:
+        raise DiskSpaceError(f"not enough free space in {directory} for {what}: needs {needed:,} bytes, "
+                             f"{free:,} free; free some space or choose another out_dir, then re-run "
+                             "(complete shards are kept)")
+
+
+def shard_lock_path(out_dir: Path, index: int) -> Path:
+    """The lock file of shard ``index`` (held by the shard job that makes it)."""
+    return Path(out_dir) / f".shard-{index:05d}.lock"
+
+
+def npy_header(path: Path) -> tuple[tuple, bool, np.dtype, int]:
+    """``(shape, fortran_order, dtype, data offset [bytes])`` of a ``.npy`` file, from its header."""
+    with open(path, "rb") as fp:
+        version = np.lib.format.read_magic(fp)
+        read = {(1, 0): np.lib.format.read_array_header_1_0,
+                (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+        if read is None:
+            raise ValueError(f"unsupported .npy version {version}")
+        shape, fortran, dtype = read(fp)
+        return shape, fortran, dtype, fp.tell()
+
+
+def _header_ok(path: Path, n_traces: int) -> bool:
+    """A float32 C-order (n_traces, K) array whose data fill the file exactly."""
+    try:
+        shape, fortran, dtype, offset = npy_header(path)
+    except (OSError, ValueError, SyntaxError):
+        return False
+    return (dtype == np.dtype("<f4") and not fortran and len(shape) == 2 and shape[0] == n_traces
+            and path.stat().st_size == offset + 4 * shape[0] * shape[1])
+
+
+def _preallocated_npy(path: Path, shape: tuple[int, int]) -> np.memmap:
+    """A float32 ``.npy`` file of ``shape`` with all its blocks allocated, memory-mapped r+."""
+    with open(path, "wb") as fp:
+        np.lib.format.write_array_header_1_0(fp, {"descr": "<f4", "fortran_order": False, "shape": shape})
+        offset = fp.tell()
+        size = offset + 4 * shape[0] * shape[1]
+        if hasattr(os, "posix_fallocate"):
+            os.posix_fallocate(fp.fileno(), 0, size)  # ENOSPC here, not SIGBUS later
+        else:  # pragma: no cover - not Linux
+            fp.truncate(size)
+    return np.memmap(path, dtype=np.float32, mode="r+", shape=shape, offset=offset)
 
 
 def shard_paths(out_dir: Path, index: int) -> dict[str, Path]:
@@ -66,6 +153,9 @@ class ShardWriter:
         Hash of the data-defining config; a record from another plan is not complete.
     store_clean : bool
         Also provide ``clean`` (the pre-sensor strain).
+    before_commit : callable, optional
+        Called right before the files are renamed into place; raising there (e.g. the parent
+        process is gone) discards the shard.
 
     Use as a context manager: fill ``strain[...]`` (and ``clean[...]``) with strain [-], set
     ``labels`` (a DataFrame with ``n_traces`` rows) and ``extra`` (more record fields). On a
@@ -74,8 +164,9 @@ class ShardWriter:
     """
 
     def __init__(self, out_dir: Path, index: int, n_traces: int, n_angles: int, plan_hash: str,
-                 store_clean: bool = False):
+                 store_clean: bool = False, before_commit=None):
         self.paths = shard_paths(out_dir, index)
+        self.before_commit = before_commit
         self.index, self.plan_hash, self.n_traces = index, plan_hash, n_traces
         self.arrays = ["strain", "clean"] if store_clean else ["strain"]
         self._tmp = {k: temp_path(self.paths[k]) for k in (*self.arrays, "labels")}
@@ -86,28 +177,54 @@ class ShardWriter:
 
     def __enter__(self):
         self.paths["strain"].parent.mkdir(parents=True, exist_ok=True)
-        for k in self.arrays:
-            setattr(self, k, np.lib.format.open_memmap(self._tmp[k], mode="w+", dtype=np.float32,
-                                                       shape=self._shape))
+        try:
+            for k in self.arrays:
+                setattr(self, k, _preallocated_npy(self._tmp[k], self._shape))
+        except BaseException as err:
+            self._discard()
+            full = self._disk_full(err)
+            if full is not err:
+                raise full from None
+            raise
         return self
 
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc_type is None:
                 self._commit()
+        except OSError as err:
+            full = self._disk_full(err)
+            if full is not err:
+                raise full from None
+            raise
         finally:
-            for k in self.arrays:
-                if hasattr(self, k):
-                    delattr(self, k)
-            for tmp in self._tmp.values():
-                tmp.unlink(missing_ok=True)
+            self._discard()
         return False
+
+    def _disk_full(self, err: BaseException) -> BaseException:
+        """``err`` as a :class:`DiskSpaceError` naming the directory when it is ENOSPC / EDQUOT."""
+        if isinstance(err, OSError) and not isinstance(err, DiskSpaceError) and \
+                err.errno in (errno.ENOSPC, errno.EDQUOT):
+            return DiskSpaceError(f"disk full in {self.paths['strain'].parent} while writing shard "
+                                  f"{self.index} ({err.strerror}); free some space and re-run "
+                                  "(complete shards are kept)")
+        return err
+
+    def _discard(self) -> None:
+        """Unmap the arrays and remove every temporary file (after a commit: nothing is left)."""
+        for k in self.arrays:
+            if hasattr(self, k):
+                delattr(self, k)
+        for tmp in self._tmp.values():
+            tmp.unlink(missing_ok=True)
 
     def _commit(self):
         if self.labels is None or len(self.labels) != self.n_traces:
             raise ValueError(f"shard {self.index}: labels must have {self.n_traces} rows")
         for k in self.arrays:
             getattr(self, k).flush()
+        if self.before_commit is not None:
+            self.before_commit()
         self.labels.to_parquet(self._tmp["labels"], index=False, engine="pyarrow", compression="zstd")
         files = {}
         for k in (*self.arrays, "labels"):
@@ -124,19 +241,22 @@ class ShardWriter:
 def shard_record(out_dir: Path, index: int, plan_hash: str) -> dict | None:
     """The shard's record if the shard is complete for ``plan_hash``, else None.
 
-    Complete means: record present, written for this plan, and every listed file present with
-    the recorded size (checksums are left to :func:`verify_dataset`).
+    Complete means: record present, written for this plan, every listed file present with the
+    recorded size, and every array's ``.npy`` header float32 with the record's row count
+    (checksums are left to :func:`verify_dataset`). An incomplete shard is made again.
     """
-    path = shard_paths(out_dir, index)["record"]
+    paths = shard_paths(out_dir, index)
     try:
-        record = read_json(path)
-    except (FileNotFoundError, json.JSONDecodeError):
+        record = read_json(paths["record"])
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
         return None
-    if record.get("plan_hash") != plan_hash:
+    if not isinstance(record, dict) or record.get("plan_hash") != plan_hash:
         return None
     for name, info in record.get("files", {}).items():
         f = Path(out_dir) / name
         if not f.is_file() or f.stat().st_size != info["bytes"]:
+            return None
+        if name.endswith(".npy") and not _header_ok(f, record.get("n_traces")):
             return None
     return record
 
@@ -154,7 +274,7 @@ def verify_dataset(path: Path, progress: bool = False) -> list[str]:
         manifest = read_json(path / MANIFEST)
     except FileNotFoundError:
         return [f"{path / MANIFEST} not found (generation not finished?)"]
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         return [f"{path / MANIFEST} is not valid JSON: {err}"]
     files = dict(manifest.get("files", {}))
     for shard in manifest.get("shards", []):
