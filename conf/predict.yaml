@@ -5,10 +5,15 @@ model: ???
 # .npz with strain [N, K] (dimensionless), pressure_kPa [N], speed_kmh [N] (optional phi_rad
 # [K]); or .csv / .parquet with columns pressure_kPa, speed_kmh, strain_0..strain_{K-1}.
 input: ???
-# CSV, one row per trace.
+# CSV, one row per trace (refused if it is the input file).
 output: ???
 # Traces with fewer angles than this are refused instead of resampled to the model's grid.
 min_angles: 256
+# Traces read, checked and predicted at a time: memory stays the same for any number of traces.
+batch_size: 4096
+# A model without its card (<stem>.card.json) is refused: the card holds the training ranges the
+# inputs are checked against. true predicts anyway, without range checks, and says so.
+allow_missing_card: false
 
 defaults:
   - _self_

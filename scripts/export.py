@@ -12,34 +12,30 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 
 import hydra
 from omegaconf import DictConfig
-from omegaconf.errors import OmegaConfBaseException
 
-from learn.config import CONF_DIR, ConfigError
+from learn.cli import one_line_errors
+from learn.config import CONF_DIR
 from learn.deploy.schema import ExportConfig, load
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="export")
+@one_line_errors
 def main(cfg: DictConfig) -> None:
-    try:  # every setting is checked (learn/deploy/schema.py) before any work
-        ec = load(cfg, ExportConfig)
-    except (ConfigError, OmegaConfBaseException) as exc:
-        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        raise SystemExit(2) from None
+    ec = load(cfg, ExportConfig)  # every setting is checked (learn/deploy/schema.py) before any work
     from learn.deploy.export_run import export_run
 
-    registry = ({"name": ec.registry.name, "tracking_uri": ec.registry.tracking_uri}
-                if ec.registry.enabled else None)
-    try:
-        summary = export_run(ec.run_dir, ec.out_dir, cnn_name=ec.cnn_name, registry=registry,
-                             n_parity=ec.n_parity, n_sample=ec.n_sample, quantize=ec.quantize,
-                             seed=ec.seed, tolerance=dataclasses.asdict(ec.tolerance))
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    registry = None
+    if ec.registry.enabled:
+        from learn.tracking import check_store
+
+        check_store(ec.registry.tracking_uri, "registry.tracking_uri", off="registry.enabled=false")
+        registry = {"name": ec.registry.name, "tracking_uri": ec.registry.tracking_uri}
+    summary = export_run(ec.run_dir, ec.out_dir, cnn_name=ec.cnn_name, registry=registry,
+                         n_parity=ec.n_parity, n_sample=ec.n_sample, quantize=ec.quantize,
+                         seed=ec.seed, tolerance=dataclasses.asdict(ec.tolerance))
     print(json.dumps(summary, indent=2))
 
 

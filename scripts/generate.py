@@ -13,11 +13,13 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from learn.cli import one_line_errors
 from learn.config import CONF_DIR
 from learn.dataset.generate import run
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="generate", version_base="1.3")
+@one_line_errors
 def main(cfg: DictConfig) -> float | None:
     """Compose, validate, generate; return the throughput [traces/s] (None if nothing made)."""
     return run(cfg).get("traces_per_s")

@@ -7,22 +7,21 @@
 [N] (optional ``phi_rad`` [K]), or a .csv / .parquet table (``strain_0`` .. columns).
 ``output``: CSV, one row per trace: tread_depth_mm, load_N (and tread_depth_std_mm,
 load_std_N where the model gives them), the inputs and ``out_of_training_range``.
-Bad input exits with status 2 and one ``error:`` line; inputs outside the training ranges
-print ``warning:`` lines (the predictions are still written).
+Bad input exits with status 2 and one ``error:`` line, before any prediction and without
+writing anything; inputs outside the training ranges print ``warning:`` lines (the predictions
+are still written). The file is read and predicted ``batch_size`` traces at a time.
 """
 
 from __future__ import annotations
 
 import sys
-import warnings
-from pathlib import Path
 
 import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
-from learn.config import CONF_DIR, ConfigError
+from learn.cli import one_line_errors
+from learn.config import CONF_DIR
 from learn.deploy.schema import PredictConfig, load
 
 # conf/ has a `model` config group (training), which would swallow `model=PATH`; so the app
@@ -31,42 +30,34 @@ ConfigStore.instance().store(name="predict_app", node=OmegaConf.load(CONF_DIR / 
 
 
 def run(cfg: DictConfig) -> int:
-    from learn.deploy.inputs import OutOfRangeWarning, PredictInputError, read_inputs, validate_inputs
-    from learn.deploy.runtime import load_model, predict_frame
-    from learn.io import atomic_write
+    from learn.deploy.runtime import NO_CARD_FLAG, load_model, predict_file
 
-    try:
-        pc = load(cfg, PredictConfig)  # every setting checked (learn/deploy/schema.py)
-        out = Path(pc.output)
-        inputs = validate_inputs(read_inputs(pc.input), source=f"input={pc.input!r}")
-        model = load_model(pc.model)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", OutOfRangeWarning)
-            frame = predict_frame(model, inputs, min_angles=pc.min_angles)
-    except (PredictInputError, ConfigError, OmegaConfBaseException) as exc:
-        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
-    for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
-    with atomic_write(out) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.6g")
-    units = {"tread_depth_mm": "mm", "load_N": "N"}
-    print(f"{len(frame)} trace(s) -> {out} ({model.kind} model, "
-          f"{'with' if 'tread_depth_std_mm' in frame else 'without'} uncertainty)")
-    for _, row in frame.head(10).iterrows():
+    pc = load(cfg, PredictConfig)  # every setting checked (learn/deploy/schema.py)
+    model = load_model(pc.model, allow_missing_card=pc.allow_missing_card)
+    if model.card is None:
+        print(f"warning: model {pc.model} has no card: the inputs are NOT checked against the training "
+              f"ranges (out_of_training_range = {NO_CARD_FLAG})", file=sys.stderr)
+    res = predict_file(model, pc.input, pc.output, batch_size=pc.batch_size, min_angles=pc.min_angles)
+    for message in res["warnings"]:
+        print(f"warning: {message}", file=sys.stderr)
+    head = res["first_rows"]
+    print(f"{res['n_traces']} trace(s) -> {pc.output} ({model.kind} model, "
+          f"{'with' if 'tread_depth_std_mm' in head else 'without'} uncertainty"
+          f"{', no model card: ranges unchecked' if model.card is None else ''})")
+    for _, row in head.iterrows():
         std = ""
-        if "tread_depth_std_mm" in frame and row["tread_depth_std_mm"] == row["tread_depth_std_mm"]:
+        if "tread_depth_std_mm" in head and row["tread_depth_std_mm"] == row["tread_depth_std_mm"]:
             std = f" (+- {row['tread_depth_std_mm']:.2f} mm, +- {row['load_std_N']:.0f} N)"
         truth = ""
-        if "true_tread_depth_mm" in frame and "true_load_N" in frame:
-            truth = (f"  [true {row['true_tread_depth_mm']:.2f} mm, "
-                     f"{row['true_load_N']:.0f} N]")
-        print(f"  trace {int(row['trace'])}: tread depth {row['tread_depth_mm']:.2f} "
-              f"{units['tread_depth_mm']}, load {row['load_N']:.0f} {units['load_N']}{std}{truth}")
+        if "true_tread_depth_mm" in head and "true_load_N" in head:
+            truth = f"  [true {row['true_tread_depth_mm']:.2f} mm, {row['true_load_N']:.0f} N]"
+        print(f"  trace {int(row['trace'])}: tread depth {row['tread_depth_mm']:.2f} mm, "
+              f"load {row['load_N']:.0f} N{std}{truth}")
     return 0
 
 
 @hydra.main(version_base="1.3", config_path=None, config_name="predict_app")
+@one_line_errors
 def main(cfg: DictConfig) -> None:
     missing = [k for k in ("model", "input", "output") if cfg._get_node(k)._is_missing()]
     if missing:

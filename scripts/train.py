@@ -10,11 +10,13 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from learn.cli import one_line_errors
 from learn.config import CONF_DIR
 from learn.experiment.train import train
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
+@one_line_errors
 def main(cfg: DictConfig) -> float | None:
     summary = train(cfg)
     if not summary:  # non-zero DDP rank

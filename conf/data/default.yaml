@@ -6,3 +6,5 @@ num_workers: 0          # 0 on the 2-core machines; raise on bigger hosts (worke
 max_train_traces: null  # cap for quick runs (seeded subsample)
 norm_traces: 8192       # training traces used for the CNN's normalisation constants
 seed: ${seed}
+# Check the SHA-256 of every dataset file before use (once per dataset, cached in .verified.json).
+verify_checksums: true

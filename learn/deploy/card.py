@@ -9,16 +9,18 @@ package version and the MLflow run id.
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 
+from ..config import ConfigError
 from ..experiment.splits import wear_levels_mm
 from ..io import package_version, read_json, write_json
 from ..targets import INPUT_NAMES, STD_NAMES, TARGETS, UNITS
 
 __all__ = ["CARD_FORMAT", "ONNX_OPSET", "card_path", "angle_grid", "file_entry", "output_names", "cnn_card",
-           "feature_card", "write_card", "read_card", "training_summary", "heldout_scalars"]
+           "feature_card", "write_card", "read_card", "design_ranges", "training_summary", "heldout_scalars"]
 
 CARD_FORMAT = "treadwear-model-card/1"
 ONNX_OPSET = 18
@@ -57,6 +59,7 @@ def _common(model_name: str, files: dict, training: dict, heldout_metrics: dict,
     return {"model": model_name, "format": CARD_FORMAT,
             "files": {kind: file_entry(Path(p), par) for kind, (p, par) in files.items()},
             "training_ranges": training["ranges"],
+            "training_ranges_observed": training.get("ranges_observed"),
             "wear_levels_mm_train": training["wear_levels_mm"],
             "heldout_levels_mm": training.get("heldout_levels_mm"),
             "heldout_metrics": heldout_metrics, "package": "treadwear",
@@ -113,30 +116,58 @@ def write_card(path, card: dict) -> Path:
 
 
 def read_card(model_path) -> dict | None:
-    """The card next to ``model_path``, or None when there is none."""
+    """The card next to ``model_path``, or None when there is none.
+
+    A card that is not a JSON object raises :class:`learn.deploy.inputs.PredictInputError`
+    naming the file.
+    """
+    from .inputs import PredictInputError
+
     p = card_path(model_path)
-    return read_json(p) if p.is_file() else None
+    if not p.is_file():
+        return None
+    try:
+        card = read_json(p)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise PredictInputError(f"model card {str(p)!r} is not valid JSON ({err}); restore it from the "
+                                "export (scripts/export.py writes it next to the model)") from None
+    if not isinstance(card, dict):
+        raise PredictInputError(f"model card {str(p)!r} is not a JSON object; restore it from the export")
+    return card
 
 
-def training_summary(labels, train_levels_mm, heldout_levels_mm, strain_peaks) -> dict:
+def design_ranges(manifest: dict) -> dict:
+    """``{column: [min, max]}`` of the dataset's sampling config for ranges drawn from ``{min, max}``."""
+    sampling = (manifest.get("config") or {}).get("sampling") or {}
+    return {k: [float(v["min"]), float(v["max"])] for k, v in sampling.items()
+            if isinstance(v, dict) and set(v) == {"min", "max"}}
+
+
+def training_summary(labels, train_levels_mm, heldout_levels_mm, strain_peaks, design: dict | None = None) -> dict:
     """Ranges of the known inputs and targets over the training traces (card ``training``).
 
     ``strain_peaks`` are per-trace max |strain| [-] of (a sample of) the training traces; their
     range is widened by 10 % of its span on each side (a sample understates the extremes).
+    ``design`` (:func:`design_ranges`) gives the configured sampling range of a column: it is
+    the column's range when it holds every training value (20 to 120 km/h, not the 20.0047 to
+    119.98 km/h the draws happened to reach); the observed one is kept in ``ranges_observed``.
     """
     levels = wear_levels_mm(labels["wear_mm"].to_numpy())
     train = labels[np.isin(levels, np.round(np.asarray(train_levels_mm, float), 3))]
     if len(train) == 0:
-        raise ValueError("no dataset trace carries a training wear level; wrong dataset?")
-    ranges = {}
+        raise ConfigError("no dataset trace carries a training wear level; wrong dataset?")
+    ranges, observed = {}, {}
     for col in ("pressure_kPa", "speed_kmh", "load_N", "slip_ratio", "tread_depth_mm", "wear_mm"):
         if col in train:
-            ranges[col] = [float(train[col].min()), float(train[col].max())]
+            observed[col] = ranges[col] = [float(train[col].min()), float(train[col].max())]
+            lo, hi = (design or {}).get(col, (np.inf, -np.inf))
+            if lo <= ranges[col][0] and ranges[col][1] <= hi:
+                ranges[col] = [lo, hi]
     lo, hi = float(np.min(strain_peaks)), float(np.max(strain_peaks))
     pad = 0.1 * (hi - lo)
     ranges["strain_peak_abs"] = [max(lo - pad, 0.0), hi + pad]
     depth = sorted({round(float(x), 3) for x in train["tread_depth_mm"]}) if "tread_depth_mm" in train else None
-    return {"ranges": ranges, "wear_levels_mm": [float(x) for x in train_levels_mm],
+    return {"ranges": ranges, "ranges_observed": observed, "wear_levels_mm": [float(x) for x in train_levels_mm],
             "tread_depth_levels_mm": depth,
             "heldout_levels_mm": {k: [float(x) for x in v] for k, v in heldout_levels_mm.items()},
             "n_train_traces": int(len(train))}

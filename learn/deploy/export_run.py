@@ -12,14 +12,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import ConfigError, UserError
 from ..dataset.reader import open_dataset
 from ..experiment.splits import wear_levels_mm
 from ..io import atomic_write, read_json
 from ..models.artifacts import RunDir, load_cnn, load_feature_model, resolve_models
 from ..targets import TARGETS
-from .card import card_path, cnn_card, feature_card, heldout_scalars, training_summary, write_card
+from .card import card_path, cnn_card, design_ranges, feature_card, heldout_scalars, training_summary, write_card
 
-__all__ = ["export_run"]
+__all__ = ["export_run", "ParityError"]
+
+
+class ParityError(UserError, RuntimeError):
+    """An exported file deviates from eager PyTorch by more than the tolerance."""
 
 
 def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int = 256,
@@ -38,16 +43,16 @@ def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int 
     """
     for key, v in (("n_parity", n_parity), ("n_sample", n_sample)):
         if int(v) != v or v < 1:
-            raise ValueError(f"{key} must be an integer >= 1, got {v!r}")
+            raise ConfigError(f"{key} must be an integer >= 1, got {v!r}")
     run = resolve_models(run_dir)
     cnns = {n: p for n, p in run["models"].items() if str(p).endswith(".pt")}
     feats = {n: p for n, p in run["models"].items() if str(p).endswith(".skops")}
     if cnn_name is not None and cnn_name not in cnns:
-        raise ValueError(f"cnn_name={cnn_name!r} is not a CNN of {run_dir}; CNNs: {sorted(cnns)}")
+        raise ConfigError(f"cnn_name={cnn_name!r} is not a CNN of {run_dir}; CNNs: {sorted(cnns)}")
     if cnn_name is None and cnns:
         cnn_name = "cnn" if "cnn" in cnns else sorted(cnns)[0]
     if not run.get("dataset"):
-        raise ValueError(f"{run_dir}: the run does not name its dataset; cannot find held-out traces")
+        raise ConfigError(f"{run_dir}: the run does not name its dataset; cannot find held-out traces")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     traces = _HeldoutTraces(open_dataset(run["dataset"]), np.random.default_rng(seed), n_parity)
@@ -58,7 +63,7 @@ def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int 
     for name, path in sorted(feats.items()):
         summary["models"][name] = _export_features(name, path, run, traces, out_dir, log)
     if not summary["models"]:
-        raise ValueError(f"{run_dir}: no CNN (.pt) or feature model (.skops) to export")
+        raise ConfigError(f"{run_dir}: no CNN (.pt) or feature model (.skops) to export")
     return summary
 
 
@@ -75,10 +80,11 @@ class _HeldoutTraces:
         train_rows = np.nonzero(np.isin(self.levels, np.round(meta["train_levels_mm"], 3)))[0]
         held_rows = np.nonzero(np.isin(self.levels, np.round(held, 3)))[0]
         if len(held_rows) == 0:
-            raise ValueError(f"{self.ds.path} has no trace of the held-out levels {held} mm")
+            raise ConfigError(f"{self.ds.path} has no trace of the held-out levels {held} mm")
         sub = np.sort(self.rng.choice(train_rows, min(2048, len(train_rows)), replace=False))
         peaks = np.abs(np.asarray(self.ds.strain[sub], np.float64)).max(axis=1)
-        training = training_summary(self.ds.labels, meta["train_levels_mm"], meta["heldout"], peaks)
+        training = training_summary(self.ds.labels, meta["train_levels_mm"], meta["heldout"], peaks,
+                                    design=design_ranges(self.ds.manifest))
         rows = np.sort(self.rng.choice(held_rows, min(self.n_parity, len(held_rows)), replace=False))
         return meta, training, rows
 
@@ -110,7 +116,7 @@ def _export_cnn(name, model_file, run, traces, out_dir, quantize, tolerance, reg
         for target in TARGETS:
             d = parity[kind][f"max_abs_diff_{target}"]
             if d > float(tolerance[target]):
-                raise RuntimeError(f"{files[kind].name} differs from eager PyTorch by {d:g} "
+                raise ParityError(f"{files[kind].name} differs from eager PyTorch by {d:g} "
                                    f"in {target} > tolerance.{target}={tolerance[target]}")
     card = cnn_card(n_angles=net.n_angles, uncertainty=bool(net.gaussian_nll),
                     files={k: (p, parity[k]) for k, p in files.items()}, model_name=name,

@@ -1,41 +1,50 @@
-"""Reading and checking the inputs of a prediction: traces, pressure, speed, angle grid.
+"""Checking the inputs of a prediction: traces, pressure, speed, angle grid.
 
 Input files hold, per trace, one revolution of liner strain [-] (dimensionless, ~1e-3; not
-microstrain) plus the inflation pressure [kPa] and the speed [km/h]:
+microstrain, not percent) plus the inflation pressure [kPa] and the speed [km/h]:
 
 - ``.npz``: arrays ``strain`` (N, K), ``pressure_kPa`` (N,) and ``speed_kmh`` (N,) (a scalar
   applies to every trace), optionally ``phi_rad`` (K,), the angle of each column.
 - ``.csv`` / ``.parquet``: one row per trace, columns ``pressure_kPa``, ``speed_kmh`` and
-  ``strain_0`` .. ``strain_{K-1}``.
+  exactly ``strain_0`` .. ``strain_{K-1}`` (a missing or unexpected ``strain_*`` column is
+  refused, by name: a gap would otherwise be read as a coarser grid).
+
+Files are read in batches (:mod:`learn.deploy.sources`); :class:`InputChecker` checks each batch
+and, at the end, the whole file (counts and extremes over every trace), so a bad value is
+refused before any prediction. Pressure and speed outside :data:`learn.targets.PHYSICAL_LIMITS`
+are unit slips (Pa for kPa, rpm for km/h) and are refused, naming the likely unit; values
+merely outside the training range only warn (:func:`range_stats`).
 
 Traces on another grid are resampled to the model's grid phi_k = -pi + 2 pi k / K_model:
 without ``phi_rad`` the input is taken as uniform from -pi and resampled by FFT (exact for a
 band-limited revolution; the ring model's traces are), with ``phi_rad`` by periodic linear
 interpolation. Traces shorter than ``min_angles`` are refused. Every check raises
-:class:`PredictInputError` naming the array and the valid range, before any prediction.
+:class:`PredictInputError` naming the array and the valid range.
 """
 
 from __future__ import annotations
 
-import zipfile
-from pathlib import Path
-
 import numpy as np
-import pandas as pd
 
-from ..targets import KNOWN_INPUTS, TARGETS
+from ..config import UserError
+from ..targets import KNOWN_INPUTS, PHYSICAL_LIMITS, TARGETS
 
-__all__ = ["PredictInputError", "OutOfRangeWarning", "read_inputs", "validate_inputs",
-           "resample_traces", "range_flags", "INPUT_SUFFIXES", "MAX_ABS_STRAIN", "DEFAULT_MIN_ANGLES"]
+__all__ = ["PredictInputError", "OutOfRangeWarning", "InputChecker", "read_inputs", "validate_inputs",
+           "resample_traces", "range_flags", "range_stats", "range_messages", "strain_columns",
+           "INPUT_SUFFIXES", "MAX_ABS_STRAIN", "DEFAULT_MIN_ANGLES"]
 
 INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
-#: |strain| above this [-] (10 %) cannot be a liner gauge: most likely microstrain was passed.
+#: |strain| above this [-] (10 %) cannot be a liner gauge: most likely another unit was passed.
 MAX_ABS_STRAIN = 0.1
 #: Fewest angles per revolution that are resampled to the model's grid.
 DEFAULT_MIN_ANGLES = 256
+_UNITS = {"pressure_kPa": "kPa", "speed_kmh": "km/h", "strain_peak_abs": "[-]"}
+#: Other units a value may have been given in: (name, factor to the expected unit, typical range).
+_GUESSES = {"pressure_kPa": ([("Pa", 1e-3), ("hPa (mbar)", 0.1), ("bar", 100.0), ("MPa", 1000.0)], (100, 500)),
+            "speed_kmh": ([("m/h", 1e-3), ("m/min", 0.06), ("wheel rpm", 0.117)], (5, 250))}
 
 
-class PredictInputError(ValueError):
+class PredictInputError(UserError, ValueError):
     """An input file, array or model path that cannot be used (message says which and why)."""
 
 
@@ -47,45 +56,36 @@ def _bad(msg):
     raise PredictInputError(msg)
 
 
-def read_inputs(path) -> dict:
-    """Read an input file into ``{"strain", "pressure_kPa", "speed_kmh"[, "phi_rad"]}`` arrays.
+def _ranges(prefix: str, numbers: list[int]) -> str:
+    """``strain_400..strain_499, strain_7`` for the sorted ``numbers``."""
+    parts, start = [], None
+    for i, x in enumerate(numbers):
+        if start is None:
+            start = x
+        if i + 1 == len(numbers) or numbers[i + 1] != x + 1:
+            parts.append(f"{prefix}{start}" if start == x else f"{prefix}{start}..{prefix}{x}")
+            start = None
+    return ", ".join(parts[:6]) + (f" and {len(parts) - 6} more range(s)" if len(parts) > 6 else "")
 
-    Only reads; :func:`validate_inputs` checks shapes and values.
-    """
-    path = Path(path)
-    if path.suffix not in INPUT_SUFFIXES:
-        _bad(f"input={str(path)!r}: expected a file ending in {', '.join(INPUT_SUFFIXES)}")
-    if not path.is_file():
-        _bad(f"input={str(path)!r} does not exist")
-    if path.suffix == ".npz":
-        try:
-            z = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as exc:
-            _bad(f"input={str(path)!r} is not a readable .npz archive ({type(exc).__name__}: {exc})")
-        if not isinstance(z, np.lib.npyio.NpzFile):
-            _bad(f"input={str(path)!r} holds a single array, not an .npz archive of named arrays "
-                 "(strain, pressure_kPa, speed_kmh)")
-        try:
-            with z:
-                data = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-            _bad(f"input={str(path)!r} is not an .npz archive of numeric arrays "
-                 f"({type(exc).__name__}: {exc})")
-        return data
-    try:
-        frame = pd.read_csv(path) if path.suffix == ".csv" else pd.read_parquet(path)
-    except Exception as exc:
-        _bad(f"input={str(path)!r} is not a readable {path.suffix} table "
-             f"({type(exc).__name__}: {exc})")
-    cols = [c for c in frame.columns if str(c).startswith("strain_")]
-    try:
-        cols.sort(key=lambda c: int(str(c)[len("strain_"):]))
-    except ValueError:
-        _bad(f"input={str(path)!r}: strain columns must be named strain_0 .. strain_<K-1>")
-    data = {k: frame[k].to_numpy() for k in KNOWN_INPUTS if k in frame.columns}
-    if cols:
-        data["strain"] = frame[cols].to_numpy()
-    return data
+
+def strain_columns(columns, source: str) -> list:
+    """The ``strain_k`` columns of a table in angle order; refuse any set but ``strain_0..strain_{K-1}``."""
+    found = [c for c in columns if str(c).startswith("strain_")]
+    index, extra = {}, []
+    for c in found:
+        tail = str(c)[len("strain_"):]
+        if tail.isdigit() and str(int(tail)) == tail:
+            index[int(tail)] = c
+        else:
+            extra.append(str(c))
+    k = max(index) + 1 if index else 0
+    missing = sorted(set(range(k)) - set(index))
+    if missing or extra:
+        what = ([f"missing {_ranges('strain_', missing)}"] if missing else []) + \
+               ([f"unexpected {', '.join(extra[:5])}{' ...' if len(extra) > 5 else ''}"] if extra else [])
+        _bad(f"{source}: strain columns must be exactly strain_0 .. strain_<K-1>, one per angle of a uniform "
+             f"revolution; {'; '.join(what)}")
+    return [index[i] for i in range(k)]
 
 
 def _numeric(name, a):
@@ -95,62 +95,128 @@ def _numeric(name, a):
     return a.astype(np.float64)
 
 
-def validate_inputs(data: dict, source: str = "input") -> dict:
-    """Check the arrays of :func:`read_inputs`; return float64 arrays with scalars broadcast.
+def _unit_hint(key: str, value: float) -> str:
+    candidates, (lo, hi) = _GUESSES[key]
+    units = [f"{name} ({value:g} {name} = {value * f:.4g} {_UNITS[key]})" for name, f in candidates
+             if lo <= abs(value) * f <= hi]
+    return f": looks like {' or '.join(units[:2])}; convert to {_UNITS[key]}" if units else ""
 
-    Raises :class:`PredictInputError` for a missing array, a wrong shape or dtype, a
-    non-finite value, pressure <= 0 kPa, speed < 0 km/h, or |strain| > MAX_ABS_STRAIN.
+
+def _strain_hint(peak: float) -> str:
+    if peak <= 2.0:
+        return "looks like percent (divide by 100)"
+    if peak <= 100.0:
+        return "looks like millistrain (divide by 1e3)"
+    return "looks like microstrain (divide by 1e6)"
+
+
+class InputChecker:
+    """Checks input batches one by one (:meth:`add`) and then the whole file (:meth:`finish`).
+
+    :meth:`add` refuses a structural problem at once (missing array, wrong shape or dtype) and
+    returns the batch as float64 arrays, scalars broadcast; :meth:`finish` refuses value
+    problems with their counts and extremes over every batch: non-finite values, pressure
+    <= 0 kPa or outside :data:`PHYSICAL_LIMITS`, speed < 0 km/h or above them,
+    |strain| > :data:`MAX_ABS_STRAIN`.
     """
-    if "strain" not in data:
-        _bad(f"{source}: no 'strain' array (N traces x K angles, dimensionless strain [-]); "
-             f"found {sorted(data)}")
-    strain = _numeric("strain", data["strain"])
-    if strain.ndim != 2 or strain.shape[0] < 1 or strain.shape[1] < 1:
-        _bad(f"strain must be a 2-D array [N traces, K angles] with N >= 1, got shape "
-             f"{strain.shape}")
-    n = strain.shape[0]
-    out = {"strain": strain}
-    units = {"pressure_kPa": "kPa", "speed_kmh": "km/h"}
-    for key in KNOWN_INPUTS:
-        if key not in data:
-            _bad(f"{source}: missing known input {key!r} ([N] array or scalar in {units[key]}); "
-                 f"every trace needs its {key.split('_')[0]}")
-        a = _numeric(key, data[key])
-        if a.ndim == 0 or a.shape == (1,):
-            a = np.full(n, float(a.reshape(-1)[0]))
-        if a.shape != (n,):
-            _bad(f"{key} must have shape ({n},) to match strain's {n} traces, got {a.shape}")
-        out[key] = a
-    for key, a in out.items():
-        bad = ~np.isfinite(a)
-        if bad.any():
-            rows = np.unique(np.nonzero(bad)[0])
-            _bad(f"{key} has {int(bad.sum())} non-finite value(s) (NaN or inf) in trace(s) "
-                 f"{rows[:10].tolist()}{' ...' if len(rows) > 10 else ''}; all values must be finite")
-    if np.any(out["pressure_kPa"] <= 0):
-        _bad(f"pressure_kPa must be > 0 kPa (gauge inflation pressure), got min "
-             f"{out['pressure_kPa'].min():g}")
-    if np.any(out["speed_kmh"] < 0):
-        _bad(f"speed_kmh must be >= 0 km/h, got min {out['speed_kmh'].min():g}")
-    peak = float(np.abs(strain).max())
-    if peak > MAX_ABS_STRAIN:
-        _bad(f"strain must be dimensionless with |strain| <= {MAX_ABS_STRAIN} (liner strain is "
-             f"~1e-3), got max |strain| {peak:g}: pass strain, not microstrain (divide by 1e6)")
-    if "phi_rad" in data:
-        phi = _numeric("phi_rad", data["phi_rad"])
-        if phi.shape != (strain.shape[1],):
-            _bad(f"phi_rad must have shape ({strain.shape[1]},) (one angle per strain column), "
-                 f"got {phi.shape}")
-        if not np.all(np.isfinite(phi)):
-            _bad("phi_rad has non-finite values; all angles must be finite [rad]")
-        if not np.all(np.diff(phi) > 0) or phi[-1] - phi[0] >= 2 * np.pi:
-            _bad("phi_rad must be strictly increasing and span less than one revolution "
-                 "(2 pi rad)")
-        out["phi_rad"] = phi
-    for key in TARGETS:  # optional truth (e.g. heldout_sample.npz): copied into the output
-        if key in data and np.shape(data[key]) == (n,) and np.asarray(data[key]).dtype.kind in "fiu":
-            out[f"true_{key}"] = np.asarray(data[key], np.float64)
+
+    def __init__(self, source: str = "input"):
+        self.source = source
+        self.n = 0
+        self.nonfinite: dict[str, list] = {}
+        self.lo: dict[str, float] = {}
+        self.hi: dict[str, float] = {}
+        self.n_angles = None
+
+    def add(self, data: dict) -> dict:
+        if "strain" not in data:
+            _bad(f"{self.source}: no 'strain' array (N traces x K angles, dimensionless strain [-]); "
+                 f"found {sorted(data)}")
+        strain = _numeric("strain", data["strain"])
+        if strain.ndim != 2 or strain.shape[0] < 1 or strain.shape[1] < 1:
+            _bad(f"strain must be a 2-D array [N traces, K angles] with N >= 1, got shape {strain.shape}")
+        n = strain.shape[0]
+        out = {"strain": strain}
+        for key in KNOWN_INPUTS:
+            if key not in data:
+                _bad(f"{self.source}: missing known input {key!r} ([N] array or scalar in {_UNITS[key]}); "
+                     f"every trace needs its {key.split('_')[0]}")
+            a = _numeric(key, data[key])
+            if a.ndim == 0 or a.shape == (1,):
+                a = np.full(n, float(a.reshape(-1)[0]))
+            if a.shape != (n,):
+                _bad(f"{key} must have shape ({n},) to match strain's {n} traces, got {a.shape}")
+            out[key] = a
+        if "phi_rad" in data:
+            phi = _numeric("phi_rad", data["phi_rad"])
+            if phi.shape != (strain.shape[1],):
+                _bad(f"phi_rad must have shape ({strain.shape[1]},) (one angle per strain column), got {phi.shape}")
+            if not np.all(np.isfinite(phi)):
+                _bad("phi_rad has non-finite values; all angles must be finite [rad]")
+            if not np.all(np.diff(phi) > 0) or phi[-1] - phi[0] >= 2 * np.pi:
+                _bad("phi_rad must be strictly increasing and span less than one revolution (2 pi rad)")
+            out["phi_rad"] = phi
+        for key in TARGETS:  # optional truth (e.g. heldout_sample.npz): copied into the output
+            if key in data and np.shape(data[key]) == (n,) and np.asarray(data[key]).dtype.kind in "fiu":
+                out[f"true_{key}"] = np.asarray(data[key], np.float64)
+        for key in ("strain", *KNOWN_INPUTS):
+            a = out[key]
+            bad = ~np.isfinite(a)
+            if bad.any():
+                rows = np.unique(np.nonzero(bad)[0]) + self.n
+                entry = self.nonfinite.setdefault(key, [0, []])
+                entry[0] += int(bad.sum())
+                entry[1] = (entry[1] + rows[:10].tolist())[:10]
+            finite = a[np.isfinite(a)]
+            if finite.size:
+                v = np.abs(finite) if key == "strain" else finite
+                self.lo[key] = min(self.lo.get(key, np.inf), float(v.min()))
+                self.hi[key] = max(self.hi.get(key, -np.inf), float(v.max()))
+        self.n += n
+        return out
+
+    def finish(self) -> int:
+        """Refuse the value problems seen in any batch; return the number of traces."""
+        if self.n == 0:
+            _bad(f"{self.source} holds no traces (N = 0)")
+        for key, (count, rows) in self.nonfinite.items():
+            _bad(f"{key} has {count} non-finite value(s) (NaN or inf) in trace(s) {rows}"
+                 f"{' ...' if count > len(rows) else ''}; all values must be finite")
+        p_lo, p_hi = PHYSICAL_LIMITS["pressure_kPa"]
+        if self.lo["pressure_kPa"] <= 0:
+            _bad(f"pressure_kPa must be > 0 kPa (gauge inflation pressure), got min {self.lo['pressure_kPa']:g}")
+        for key, (_, hi) in PHYSICAL_LIMITS.items():
+            if self.hi[key] > hi:
+                _bad(f"{key} must be <= {hi:g} {_UNITS[key]} for a road tyre, got max {self.hi[key]:g}"
+                     f"{_unit_hint(key, self.hi[key])}")
+        if self.lo["pressure_kPa"] < p_lo:
+            _bad(f"pressure_kPa must be >= {p_lo:g} kPa for an inflated tyre, got min "
+                 f"{self.lo['pressure_kPa']:g}{_unit_hint('pressure_kPa', self.lo['pressure_kPa'])}")
+        if self.lo["speed_kmh"] < 0:
+            _bad(f"speed_kmh must be >= 0 km/h, got min {self.lo['speed_kmh']:g}")
+        peak = self.hi["strain"]
+        if peak > MAX_ABS_STRAIN:
+            _bad(f"strain must be dimensionless with |strain| <= {MAX_ABS_STRAIN} (liner strain is ~1e-3), "
+                 f"got max |strain| {peak:g}: {_strain_hint(peak)}")
+        return self.n
+
+
+def validate_inputs(data: dict, source: str = "input") -> dict:
+    """Check one in-memory set of arrays (:class:`InputChecker`); return float64 arrays."""
+    checker = InputChecker(source)
+    out = checker.add(data)
+    checker.finish()
     return out
+
+
+def read_inputs(path) -> dict:
+    """Read a whole input file into ``{"strain", "pressure_kPa", "speed_kmh"[, "phi_rad"]}`` arrays.
+
+    Only reads (:func:`learn.deploy.sources.open_inputs`); :func:`validate_inputs` checks.
+    """
+    from .sources import open_inputs
+
+    return open_inputs(path).read_all()
 
 
 def resample_traces(strain, n_angles: int, phi_rad=None, min_angles: int = DEFAULT_MIN_ANGLES):
@@ -184,27 +250,47 @@ def resample_traces(strain, n_angles: int, phi_rad=None, min_angles: int = DEFAU
     return fp[:, hi - 1] * (1 - w) + fp[:, hi] * w
 
 
-def range_flags(inputs: dict, ranges: dict) -> tuple[np.ndarray, list[str]]:
-    """Per-trace names of inputs outside ``ranges`` (the card's) and one message per input.
+def range_stats(inputs: dict, ranges: dict, stats: dict | None = None) -> tuple[np.ndarray, dict]:
+    """Per-trace names of inputs outside ``ranges`` (the card's), and running counts / extremes.
 
     ``ranges`` maps ``pressure_kPa``, ``speed_kmh`` [their units] and ``strain_peak_abs`` [-]
-    (per-trace max |strain|) to ``[low, high]``.
+    (per-trace max |strain|) to ``[low, high]``. ``stats`` (from an earlier batch) is updated:
+    ``{key: {"n_out", "min", "max"}, "n": traces}``.
     """
     n = len(inputs["strain"])
+    stats = stats if stats is not None else {"n": 0}
     values = {"pressure_kPa": inputs["pressure_kPa"], "speed_kmh": inputs["speed_kmh"],
               "strain_peak_abs": np.abs(inputs["strain"]).max(axis=1)}
-    units = {"pressure_kPa": "kPa", "speed_kmh": "km/h", "strain_peak_abs": "[-]"}
     flags = [[] for _ in range(n)]
-    messages = []
     for key, v in values.items():
         if key not in ranges:
             continue
         lo, hi = (float(x) for x in ranges[key])
         out = (v < lo) | (v > hi)
-        if out.any():
-            for i in np.nonzero(out)[0]:
-                flags[i].append(key)
-            messages.append(f"{key}: {int(out.sum())} of {n} trace(s) outside the training range "
-                            f"[{lo:g}, {hi:g}] {units[key]} (got {v.min():g} .. {v.max():g}); "
-                            "their predictions extrapolate")
-    return np.array([";".join(f) for f in flags], dtype=object), messages
+        s = stats.setdefault(key, {"n_out": 0, "min": np.inf, "max": -np.inf})
+        s["n_out"] += int(out.sum())
+        s["min"], s["max"] = min(s["min"], float(v.min())), max(s["max"], float(v.max()))
+        for i in np.nonzero(out)[0]:
+            flags[i].append(key)
+    stats["n"] += n
+    return np.array([";".join(f) for f in flags], dtype=object), stats
+
+
+def range_messages(stats: dict, ranges: dict) -> list[str]:
+    """One message per input with traces outside its training range (:func:`range_stats`)."""
+    messages = []
+    for key in ("pressure_kPa", "speed_kmh", "strain_peak_abs"):
+        s = stats.get(key)
+        if not s or not s["n_out"]:
+            continue
+        lo, hi = (float(x) for x in ranges[key])
+        messages.append(f"{key}: {s['n_out']} of {stats['n']} trace(s) outside the training range "
+                        f"[{lo:.6g}, {hi:.6g}] {_UNITS[key]} (got {s['min']:.6g} .. {s['max']:.6g}); "
+                        "their predictions extrapolate")
+    return messages
+
+
+def range_flags(inputs: dict, ranges: dict) -> tuple[np.ndarray, list[str]]:
+    """Per-trace names of inputs outside ``ranges`` (the card's) and one message per input."""
+    flags, stats = range_stats(inputs, ranges)
+    return flags, range_messages(stats, ranges)

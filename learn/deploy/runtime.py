@@ -3,10 +3,14 @@
 >>> inputs = validate_inputs(read_inputs("traces.npz"))      # doctest: +SKIP
 >>> model = load_model("runs/latest/export/cnn.onnx")        # doctest: +SKIP
 >>> frame = predict_frame(model, inputs)                      # doctest: +SKIP
+>>> predict_file(model, "traces.npz", "predictions.csv")      # doctest: +SKIP
 
 An ONNX or skops model loads without torch (onnxruntime, scikit-learn); only a ``.pt2``
 program imports torch. The card next to the model (:mod:`learn.deploy.card`) gives the
-training ranges that :func:`predict_frame` flags.
+training ranges that :func:`predict_frame` flags; a model without its card is refused unless
+``allow_missing_card`` (then every row's ``out_of_training_range`` says ``unchecked``).
+:func:`predict_file` reads, checks and predicts a file in batches, so its memory does not
+grow with the number of traces.
 """
 
 from __future__ import annotations
@@ -18,14 +22,24 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..io import read_json
+from ..io import atomic_write, read_json
 from ..targets import INPUT_NAMES, STD_NAMES, TARGETS
-from .card import angle_grid, read_card
-from .inputs import DEFAULT_MIN_ANGLES, OutOfRangeWarning, PredictInputError, range_flags, resample_traces
+from .card import angle_grid, card_path, read_card
+from .inputs import (
+    DEFAULT_MIN_ANGLES,
+    InputChecker,
+    OutOfRangeWarning,
+    PredictInputError,
+    range_messages,
+    range_stats,
+    resample_traces,
+)
 
-__all__ = ["LoadedModel", "load_model", "predict_frame", "MODEL_SUFFIXES"]
+__all__ = ["LoadedModel", "load_model", "predict_frame", "predict_file", "MODEL_SUFFIXES", "NO_CARD_FLAG"]
 
 MODEL_SUFFIXES = (".onnx", ".pt2", ".skops")
+#: ``out_of_training_range`` of every row predicted by a model without its card.
+NO_CARD_FLAG = "unchecked:no_model_card"
 
 
 @dataclass
@@ -49,11 +63,12 @@ class LoadedModel:
         return (self.card or {}).get("training_ranges") or {}
 
 
-def load_model(path) -> LoadedModel:
+def load_model(path, allow_missing_card: bool = False) -> LoadedModel:
     """Open ``.onnx`` (onnxruntime), ``.pt2`` (torch.export) or ``.skops`` (feature model).
 
-    The card ``<stem>.card.json`` next to the file, when present, gives the training ranges;
-    a ``.skops`` model needs it (or the training run's ``features.json``) for its features.
+    The card ``<stem>.card.json`` next to the file gives the training ranges; without it the
+    model is refused unless ``allow_missing_card`` (a ``.skops`` model then still needs the
+    training run's ``features.json`` for its features).
     """
     path = Path(path)
     if path.suffix not in MODEL_SUFFIXES:
@@ -62,6 +77,11 @@ def load_model(path) -> LoadedModel:
     if not path.is_file():
         raise PredictInputError(f"model={str(path)!r} does not exist")
     card = read_card(path)
+    if card is None and not allow_missing_card:
+        raise PredictInputError(
+            f"model={str(path)!r} has no card {card_path(path).name} next to it (copied without it?); the "
+            "card holds the training ranges the inputs are checked against: copy it along, or pass "
+            "allow_missing_card=true to predict without range checks")
     loader = {".onnx": _load_onnx, ".pt2": _load_pt2, ".skops": _load_skops}[path.suffix]
     try:
         return loader(path, card)
@@ -137,15 +157,21 @@ def _load_skops(path: Path, card):
 
 
 def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MIN_ANGLES,
-                  warn: bool = True) -> pd.DataFrame:
-    """Validated inputs -> one row per trace: predictions with units, inputs, range flags."""
+                  warn: bool = True, stats: dict | None = None, first: int = 0) -> pd.DataFrame:
+    """Validated inputs -> one row per trace: predictions with units, inputs, range flags.
+
+    ``stats`` collects the range counts over batches (:func:`learn.deploy.inputs.range_stats`);
+    ``first`` is the index of the first trace (the ``trace`` column).
+    """
     strain = resample_traces(inputs["strain"], model.n_angles, inputs.get("phi_rad"), min_angles)
-    flags, messages = range_flags({**inputs, "strain": strain}, model.training_ranges)
+    flags, stats = range_stats({**inputs, "strain": strain}, model.training_ranges, stats)
+    if model.card is None:
+        flags = np.full(len(strain), NO_CARD_FLAG, dtype=object)
     if warn:
-        for m in messages:
+        for m in range_messages(stats, model.training_ranges):
             warnings.warn(m, OutOfRangeWarning, stacklevel=2)
     pred = model.predict(strain, inputs["pressure_kPa"], inputs["speed_kmh"])
-    frame = pd.DataFrame({"trace": np.arange(len(strain))})
+    frame = pd.DataFrame({"trace": first + np.arange(len(strain))})
     for name in model.output_names:
         values = np.asarray(pred[name], np.float64)
         if name in TARGETS or not np.all(np.isnan(values)):  # no std column without a std
@@ -158,3 +184,35 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
             frame[f"true_{key}"] = inputs[f"true_{key}"]
     frame["out_of_training_range"] = flags
     return frame
+
+
+def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 4096,
+                 min_angles: int = DEFAULT_MIN_ANGLES, on_batch=None) -> dict:
+    """Predict every trace of an input file into a CSV, ``batch_size`` traces at a time.
+
+    Two passes over the file: the first checks every trace (:class:`InputChecker`) so that a
+    bad value is refused before any prediction, the second resamples, predicts and appends to
+    a temporary CSV that replaces ``output_path`` only when complete. Memory does not grow with
+    the number of traces. ``on_batch(frame)`` sees each predicted batch.
+
+    Returns ``{"n_traces", "warnings" (range messages), "first_rows" (up to 10 rows)}``.
+    """
+    from .sources import open_inputs
+
+    source = open_inputs(input_path)
+    checker = InputChecker(source.source)
+    for _, batch in source.batches(batch_size):
+        checker.add(batch)
+    n = checker.finish()
+    stats, head, columns = {"n": 0}, None, None
+    with atomic_write(output_path) as tmp, open(tmp, "w", newline="") as f:
+        for first, batch in source.batches(batch_size):
+            inputs = InputChecker(source.source).add(batch)
+            frame = predict_frame(model, inputs, min_angles=min_angles, warn=False, stats=stats, first=first)
+            columns = list(frame.columns) if columns is None else columns  # the first batch's, for all
+            frame = frame.reindex(columns=columns)
+            frame.to_csv(f, header=first == 0, index=False, float_format="%.6g")
+            head = frame.head(10) if head is None else head
+            if on_batch is not None:
+                on_batch(frame)
+    return {"n_traces": n, "warnings": range_messages(stats, model.training_ranges), "first_rows": head}

@@ -7,6 +7,7 @@ and the paths and raises :class:`learn.config.ConfigError` naming the key, befor
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,20 +73,35 @@ class PredictConfig:
 
     model: str = MISSING    # .onnx / .pt2 (CNN) or .skops (feature model with its card)
     input: str = MISSING    # .npz, .csv or .parquet of traces
-    output: str = MISSING   # .csv, one row per trace
+    output: str = MISSING   # .csv, one row per trace; never the input itself
     min_angles: int = 256   # traces with fewer angles per revolution are refused [-]
+    batch_size: int = 4096  # traces read and predicted at a time (memory does not grow with N) [-]
+    allow_missing_card: bool = False  # predict with a model whose card is missing (no range checks)
 
     def __post_init__(self):
         from .runtime import MODEL_SUFFIXES
 
-        model, out = Path(self.model), Path(self.output)
+        model, out, inp = Path(self.model), Path(self.output), Path(self.input)
         if not model.is_file() or model.suffix not in MODEL_SUFFIXES:
             raise ConfigError(f"model={self.model!r} must be an existing {'/'.join(MODEL_SUFFIXES)} file")
         if out.suffix != ".csv":
             raise ConfigError(f"output={self.output!r} must end in .csv")
-        if not out.resolve().parent.is_dir():
+        if out.is_dir():
+            raise ConfigError(f"output={self.output!r} is an existing directory; give a file path ending in .csv")
+        if out.resolve() == inp.resolve() or (out.exists() and inp.exists() and os.path.samefile(out, inp)):
+            raise ConfigError(f"output={self.output!r} is the input file {self.input!r}; the input is never "
+                              "overwritten: choose another output path")
+        if out.resolve() == model.resolve():
+            raise ConfigError(f"output={self.output!r} is the model file; choose another output path")
+        parent = out.resolve().parent
+        if not parent.is_dir():
             raise ConfigError(f"output={self.output!r}: directory {str(out.parent)!r} does not exist")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ConfigError(f"output={self.output!r}: directory {str(parent)!r} is not writable")
+        if out.exists() and not os.access(out, os.W_OK):
+            raise ConfigError(f"output={self.output!r} exists and is read-only")
         integer(self.min_angles, "min_angles", 16)
+        integer(self.batch_size, "batch_size", 1, 1 << 22)
 
 
 ConfigStore.instance().store(name="export_schema", node=ExportConfig)

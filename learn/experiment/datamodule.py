@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from ..config import ConfigError
 from ..dataset.reader import open_dataset
 from ..targets import TARGETS
 from .splits import SplitIndices, WearLevelSplit
@@ -28,18 +29,21 @@ __all__ = ["TraceDataset", "WearDataModule", "open_checked"]
 _REQUIRED_LABELS = ("wear_mm", "tread_depth_mm", "load_N", "pressure_kPa", "speed_kmh", "slip_ratio")
 
 
-def open_checked(path):
-    """``open_dataset(path)`` plus a check of the label columns the learning code needs."""
+def open_checked(path, verify: bool = False):
+    """``open_dataset(path, verify)`` plus a check of the label columns the learning code needs.
+
+    ``verify``: the checksums of every file, once per dataset (``data.verify_checksums``).
+    """
     path = Path(path)
     if not path.exists():
-        raise ValueError(f"data.path {str(path)!r} does not exist; generate it with "
+        raise ConfigError(f"data.path {str(path)!r} does not exist; generate it with "
                          "`python scripts/generate.py out_dir=...`")
-    ds = open_dataset(path)
+    ds = open_dataset(path, verify=verify)
     missing = [c for c in _REQUIRED_LABELS if c not in ds.labels.columns]
     if missing:
-        raise ValueError(f"dataset {path} labels lack column(s) {missing}")
+        raise ConfigError(f"dataset {path} labels lack column(s) {missing}")
     if ds.strain.ndim != 2 or ds.strain.shape[0] != len(ds.labels):
-        raise ValueError(f"dataset {path}: strain shape {ds.strain.shape} does not match "
+        raise ConfigError(f"dataset {path}: strain shape {ds.strain.shape} does not match "
                          f"{len(ds.labels)} label rows")
     return ds
 
@@ -119,17 +123,24 @@ class WearDataModule(L.LightningDataModule):
         Training traces used for the normalisation constants.
     seed : int
         Seed of the training-loader shuffle and of the subsamples.
+    verify_checksums : bool
+        Check the SHA-256 of every dataset file before use (once per dataset, cached:
+        :func:`learn.dataset.integrity.verify_once`); false skips it.
     """
 
     def __init__(self, path, split: WearLevelSplit, batch_size: int = 128, num_workers: int = 0,
-                 max_train_traces: int | None = None, norm_traces: int = 8192, seed: int = 0):
+                 max_train_traces: int | None = None, norm_traces: int = 8192, seed: int = 0,
+                 verify_checksums: bool = True):
         super().__init__()
+        if not isinstance(verify_checksums, bool):
+            raise ConfigError(f"data.verify_checksums must be true or false, got {verify_checksums!r}")
+        self.verify_checksums = verify_checksums
         if int(batch_size) != batch_size or batch_size < 1:
-            raise ValueError(f"data.batch_size must be an integer >= 1, got {batch_size!r}")
+            raise ConfigError(f"data.batch_size must be an integer >= 1, got {batch_size!r}")
         if int(num_workers) != num_workers or num_workers < 0:
-            raise ValueError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
+            raise ConfigError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
         if max_train_traces is not None and max_train_traces < 2:
-            raise ValueError(f"data.max_train_traces must be >= 2 or null, got {max_train_traces!r}")
+            raise ConfigError(f"data.max_train_traces must be >= 2 or null, got {max_train_traces!r}")
         self.path = str(path)
         self.split = split
         self.batch_size = int(batch_size)
@@ -143,7 +154,7 @@ class WearDataModule(L.LightningDataModule):
     def setup(self, stage=None):
         if self.dataset is not None:
             return
-        self.dataset = open_checked(self.path)
+        self.dataset = open_checked(self.path, verify=self.verify_checksums)
         self.indices = self.split.split(self.dataset.labels["wear_mm"].to_numpy())
         if self.max_train_traces is not None and len(self.indices.train) > self.max_train_traces:
             rng = np.random.default_rng(self.seed)
@@ -190,5 +201,5 @@ class WearDataModule(L.LightningDataModule):
     def heldout_dataloader(self, name):
         self.setup()
         if name not in self.indices.heldout:
-            raise ValueError(f"unknown held-out set {name!r}; valid: {sorted(self.indices.heldout)}")
+            raise ConfigError(f"unknown held-out set {name!r}; valid: {sorted(self.indices.heldout)}")
         return self._loader(self.indices.heldout[name], shuffle=False)

@@ -16,6 +16,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, ListConfig
 
 from .. import tracking
+from ..config import ConfigError
 from ..io import atomic_write
 from ..models.artifacts import JobDir, RunDir, load_predictor
 from .datamodule import open_checked
@@ -55,18 +56,20 @@ def _as_list(x):
 def evaluate(cfg: DictConfig) -> dict:
     """Combined held-out report of the runs in ``cfg.run_dirs``; returns the report dict."""
     check(cfg, EvaluateConfig)
+    if cfg.logger.get("mlflow") is not None:  # before any work
+        tracking.check_store(cfg.logger.mlflow.get("tracking_uri"), "logger.mlflow.tracking_uri", off="logger=none")
     run_dirs = [Path(p) for p in _as_list(cfg.run_dirs)]
     if not run_dirs:
-        raise ValueError("run_dirs must list at least one training run directory")
+        raise ConfigError("run_dirs must list at least one training run directory")
     metas = {}
     for d in run_dirs:
         if not RunDir(d).is_finished:
-            raise ValueError(f"run_dirs entry {str(d)!r} is not a finished training run "
+            raise ConfigError(f"run_dirs entry {str(d)!r} is not a finished training run "
                              "(no metrics.json)")
         metas[d] = RunDir(d).read_metrics()
     out_dir = run_dir_of(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ds = open_checked(cfg.data.path)
+    ds = open_checked(cfg.data.path, verify=bool(cfg.data.get("verify_checksums", True)))
     split = instantiate(cfg.split, _convert_="all")
     idx = split.split(ds.labels["wear_mm"].to_numpy())
     sets = {"val": idx.val, **idx.heldout}
@@ -77,7 +80,7 @@ def evaluate(cfg: DictConfig) -> dict:
     for d in run_dirs:
         meta = metas[d]
         if meta["heldout"] != report["heldout"]:
-            raise ValueError(f"{d} was trained with held-out levels {meta['heldout']}, but this "
+            raise ConfigError(f"{d} was trained with held-out levels {meta['heldout']}, but this "
                              f"evaluation holds out {report['heldout']}: its training saw levels "
                              "this report would call held out")
         name, _, predict = load_predictor(d)

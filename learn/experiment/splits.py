@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigError
+
 __all__ = ["WearLevelSplit", "SplitIndices", "wear_levels_mm"]
 
 _LEVEL_DECIMALS = 3  # wear levels are compared after rounding to 1 um
@@ -83,24 +85,24 @@ class WearLevelSplit:
 
     def __post_init__(self):
         if not isinstance(self.heldout, Mapping) or not self.heldout:
-            raise ValueError("heldout must be a non-empty mapping of set name -> wear levels [mm]")
+            raise ConfigError("heldout must be a non-empty mapping of set name -> wear levels [mm]")
         levels = {}
         seen = {}
         for set_name, lv in self.heldout.items():
             lv = tuple(float(x) for x in (lv if isinstance(lv, Sequence | np.ndarray) else [lv]))
             if not lv:
-                raise ValueError(f"heldout.{set_name} must list at least one wear level [mm]")
+                raise ConfigError(f"heldout.{set_name} must list at least one wear level [mm]")
             if any(not np.isfinite(x) or x < 0 for x in lv):
-                raise ValueError(f"heldout.{set_name} wear levels must be finite and >= 0 mm, got {lv}")
+                raise ConfigError(f"heldout.{set_name} wear levels must be finite and >= 0 mm, got {lv}")
             for x in wear_levels_mm(lv):
                 if x in seen:
-                    raise ValueError(
+                    raise ConfigError(
                         f"wear level {x} mm is in both heldout.{seen[x]} and heldout.{set_name}")
                 seen[float(x)] = set_name
             levels[str(set_name)] = tuple(float(x) for x in wear_levels_mm(lv))
         object.__setattr__(self, "heldout", levels)
         if not (0 < float(self.val_fraction) <= 0.5):
-            raise ValueError(f"val_fraction must lie in (0, 0.5], got {self.val_fraction!r}")
+            raise ConfigError(f"val_fraction must lie in (0, 0.5], got {self.val_fraction!r}")
 
     @property
     def heldout_levels(self) -> set[float]:
@@ -123,13 +125,13 @@ class WearLevelSplit:
         for set_name, lv in self.heldout.items():
             missing = [x for x in lv if x not in present]
             if missing:
-                raise ValueError(
+                raise ConfigError(
                     f"heldout.{set_name} levels {missing} mm have no trace; dataset levels are "
                     f"{sorted(present)} mm")
         held = np.isin(w, sorted(self.heldout_levels))
         train_levels = sorted(present - self.heldout_levels)
         if len(train_levels) < 2:
-            raise ValueError(
+            raise ConfigError(
                 f"at least two training wear levels must remain, got {train_levels} mm; "
                 "hold out fewer levels")
         rng = np.random.default_rng(self.seed)

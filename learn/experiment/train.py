@@ -25,6 +25,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from .. import tracking
+from ..config import ConfigError
 from ..io import atomic_write, write_json
 from ..models.artifacts import RunDir
 from .fit import FAMILIES
@@ -65,7 +66,10 @@ def train(cfg: DictConfig) -> dict:
     check(cfg, TrainConfig)
     family = cfg.model.family
     if family not in FAMILIES:
-        raise ValueError(f"model.family must be one of {sorted(FAMILIES)}, got {family!r}")
+        raise ConfigError(f"model.family must be one of {sorted(FAMILIES)}, got {family!r}")
+    use_mlflow = cfg.logger.get("mlflow") is not None
+    if use_mlflow:  # before any work: an unusable store fails now, not after training
+        tracking.check_store(cfg.logger.mlflow.get("tracking_uri"), "logger.mlflow.tracking_uri", off="logger=none")
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     L.seed_everything(int(cfg.seed), workers=True)
@@ -79,7 +83,6 @@ def train(cfg: DictConfig) -> dict:
     log.info("split %s: %d train, %d val, %s", split.name, len(idx.train), len(idx.val),
              {k: len(v) for k, v in idx.heldout.items()})
 
-    use_mlflow = cfg.logger.get("mlflow") is not None
     ctx = (tracking.mlflow_run(cfg, run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
                                tags={"model": cfg.model.name, "family": family})
            if use_mlflow else contextlib.nullcontext())

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..config import ConfigError
 from ..io import atomic_write, read_json, write_json
 from ..targets import TARGETS
 from .estimators import predict_with_std
@@ -75,7 +76,7 @@ class RunDir:
     def read_metrics(self) -> dict:
         """Contents of ``metrics.json``; ValueError naming the directory when it is missing."""
         if not self.is_finished:
-            raise ValueError(f"{str(self.path)!r} is not a finished training run (no metrics.json)")
+            raise ConfigError(f"{str(self.path)!r} is not a finished training run (no metrics.json)")
         return read_json(self.metrics)
 
     def model_name(self) -> str:
@@ -237,7 +238,7 @@ def load_predictor(run_dir):
     run = RunDir(run_dir)
     family = run.family
     if family is None:
-        raise ValueError(f"{run_dir} has no model/cnn.pt or model/features.json")
+        raise ConfigError(f"{run_dir} has no model/cnn.pt or model/features.json")
     if family == "cnn":
         net = load_cnn(run.cnn)
         return "cnn", "cnn", lambda ds, idx: predict_cnn(net, ds, idx)

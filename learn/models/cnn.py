@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..config import ConfigError
 from ..targets import TARGETS
 
 __all__ = ["StrainCNN", "PackedInputs", "TARGETS"]
@@ -71,24 +72,24 @@ class StrainCNN(nn.Module):
         super().__init__()
         channels = tuple(int(c) for c in channels)
         if not channels or min(channels) < 1:
-            raise ValueError(f"model.channels must be a non-empty list of positive ints, got {channels}")
+            raise ConfigError(f"model.channels must be a non-empty list of positive ints, got {channels}")
         if kernel_size < 1 or kernel_size % 2 == 0:
-            raise ValueError(f"model.kernel_size must be a positive odd integer, got {kernel_size}")
+            raise ConfigError(f"model.kernel_size must be a positive odd integer, got {kernel_size}")
         if not 0 <= dropout < 1:
-            raise ValueError(f"model.dropout must lie in [0, 1), got {dropout}")
+            raise ConfigError(f"model.dropout must lie in [0, 1), got {dropout}")
         if not 2 <= n_harmonics < n_angles // 2:
-            raise ValueError(f"model.n_harmonics must lie in [2, n_angles/2), got {n_harmonics}")
+            raise ConfigError(f"model.n_harmonics must lie in [2, n_angles/2), got {n_harmonics}")
         if not 0 < window <= 1:
-            raise ValueError(f"model.window must lie in (0, 1], got {window}")
+            raise ConfigError(f"model.window must lie in (0, 1], got {window}")
         if decimate < 1:
-            raise ValueError(f"model.decimate must be a positive integer, got {decimate}")
+            raise ConfigError(f"model.decimate must be a positive integer, got {decimate}")
         half = int(round(window * n_angles / 2))
         self.n_angles = int(n_angles)
         self.start, self.stop = n_angles // 2 - half, n_angles // 2 + half  # phi = 0 at n_angles/2
         self.decimate = int(decimate)
         n_window = len(range(self.start, self.stop, self.decimate))
         if n_window < 2 ** len(channels):
-            raise ValueError(f"model.window keeps {n_window} samples, fewer than the "
+            raise ConfigError(f"model.window keeps {n_window} samples, fewer than the "
                              f"2**len(model.channels) = {2 ** len(channels)} the conv blocks need")
         self.gaussian_nll = bool(gaussian_nll)
         self.remove_offset = bool(remove_offset)

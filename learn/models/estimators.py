@@ -28,13 +28,15 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import PolynomialFeatures, StandardScaler
 from sklearn.svm import SVR
 
+from ..config import ConfigError
+
 __all__ = ["ridge", "gpr", "svr", "gbt", "predict_with_std"]
 
 
 def _positive(name, value, low=0.0, inclusive=False):
     ok = value >= low if inclusive else value > low
     if not ok:
-        raise ValueError(f"model.estimator.{name} must be {'>=' if inclusive else '>'} {low}, got {value!r}")
+        raise ConfigError(f"model.estimator.{name} must be {'>=' if inclusive else '>'} {low}, got {value!r}")
 
 
 def _scaled_targets(regressor):
@@ -45,7 +47,7 @@ def ridge(alpha: float = 1.0, degree: int = 2):
     """Polynomial ridge regression; ``alpha`` > 0 the L2 penalty, ``degree`` >= 1."""
     _positive("alpha", alpha)
     if int(degree) != degree or degree < 1:
-        raise ValueError(f"model.estimator.degree must be an integer >= 1, got {degree!r}")
+        raise ConfigError(f"model.estimator.degree must be an integer >= 1, got {degree!r}")
     steps = [("scale", StandardScaler())]
     if degree > 1:
         steps += [("poly", PolynomialFeatures(int(degree), include_bias=False)),

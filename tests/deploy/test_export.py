@@ -65,10 +65,13 @@ def test_card_states_inputs_units_grid_ranges_metrics(exp):
     lab = exp["dataset"].labels
     held = [x for v in HELDOUT.values() for x in v]
     train = lab[~np.isin(lab["wear_mm"].round(3), held)]
-    assert card["training_ranges"]["pressure_kPa"] == pytest.approx(
-        [train["pressure_kPa"].min(), train["pressure_kPa"].max()])
-    assert card["training_ranges"]["speed_kmh"] == pytest.approx(
-        [train["speed_kmh"].min(), train["speed_kmh"].max()])
+    # The ranges are the configured sampling ranges (180..300 kPa, not the 182.3.. the draws of
+    # the training levels reached); the observed extremes are kept alongside.
+    sampling = exp["dataset"].manifest["config"]["sampling"]
+    for key in ("pressure_kPa", "speed_kmh", "load_N"):
+        assert card["training_ranges"][key] == [sampling[key]["min"], sampling[key]["max"]]
+        assert card["training_ranges_observed"][key] == pytest.approx([train[key].min(), train[key].max()])
+        assert card["training_ranges"][key][0] < card["training_ranges_observed"][key][0]
     assert not set(card["wear_levels_mm_train"]) & set(held)
     assert sorted(card["wear_levels_mm_train"]) == sorted(train["wear_mm"].round(3).unique())
     assert card["heldout_metrics"] == FAKE_METRICS

@@ -103,7 +103,7 @@ REFUSALS = {
     "pressure length": (dict(change={"pressure_kPa": np.full(3, 230.0)}), "pressure_kPa must have shape (8,)"),
     "negative pressure": (dict(change={"pressure_kPa": np.full(8, -5.0)}), "pressure_kPa must be > 0"),
     "negative speed": (dict(change={"speed_kmh": np.full(8, -1.0)}), "speed_kmh must be >= 0"),
-    "microstrain": (dict(scale=1e6), "not microstrain"),
+    "microstrain": (dict(scale=1e6), "looks like microstrain (divide by 1e6)"),
     "bad phi": (dict(change={"phi_rad": np.linspace(0, 7, N_ANGLES)}), "phi_rad must be strictly"),
     "phi length": (dict(change={"phi_rad": np.zeros(5)}), "phi_rad must have shape"),
 }
