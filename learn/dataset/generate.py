@@ -216,17 +216,17 @@ def run(cfg) -> dict:
     job.out_dir.mkdir(parents=True, exist_ok=True)
     shard = options["shard"]
     pids = {os.getpid()}
-    try:
-        with FileLock(job.out_dir / LOCK, shared=shard is not None, what=f"out_dir {job.out_dir}"):
+    with FileLock(job.out_dir / LOCK, shared=shard is not None, what=f"out_dir {job.out_dir}"):
+        try:
             _check_plan(job)
             if shard is not None:
                 with FileLock(shard_lock_path(job.out_dir, shard), blocking=True):
                     return _run_shard(job, shard)
             _remove_dead_writers_temps(job.out_dir)
             return _run_all(job, options, pids)
-    finally:  # this run's own temporary files (a killed worker's too), nobody else's
-        remove_temp_files(job.out_dir, pids)
-        remove_temp_files(job.out_dir / "figures", pids)
+        finally:  # this run's own temporary files (a killed worker's too), nobody else's
+            remove_temp_files(job.out_dir, pids)
+            remove_temp_files(job.out_dir / "figures", pids)
 
 
 def _run_shard(job: Job, index: int) -> dict:
