@@ -11,7 +11,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learn.io import atomic_write, flatten, is_temp_file, json_default, read_json, sha256_file, write_json
+from learn.io import (
+    FileLock,
+    LockedError,
+    atomic_write,
+    flatten,
+    is_temp_file,
+    json_default,
+    read_json,
+    remove_temp_files,
+    sha256_file,
+    temp_path,
+    write_json,
+)
 from tests.helpers import ROOT
 
 
@@ -58,6 +70,68 @@ def test_atomic_write_creates_parent_directories(tmp_path):
     with atomic_write(target) as tmp:
         tmp.write_text("x")
     assert target.read_text() == "x"
+
+
+def test_atomic_write_onto_a_directory_fails_and_leaves_no_temp(tmp_path):
+    """The final rename fails (the target is a directory): the temporary file goes too."""
+    (tmp_path / "out.csv").mkdir()
+    with pytest.raises(IsADirectoryError):
+        with atomic_write(tmp_path / "out.csv") as tmp:
+            tmp.write_text("x")
+    assert names(tmp_path) == ["out.csv"] and not list((tmp_path / "out.csv").iterdir())
+
+
+def test_exclusive_write_publishes_once_and_never_overwrites(tmp_path):
+    target = tmp_path / "plan.json"
+    write_json(target, {"seed": 1}, exclusive=True)
+    with pytest.raises(FileExistsError):
+        write_json(target, {"seed": 2}, exclusive=True)
+    assert read_json(target) == {"seed": 1} and names(tmp_path) == ["plan.json"]
+
+
+def test_exclusive_write_race_has_exactly_one_winner(tmp_path):
+    target, barrier, results = tmp_path / "plan.json", threading.Barrier(8), []
+
+    def writer(i):
+        barrier.wait()
+        try:
+            write_json(target, {"writer": i}, exclusive=True)
+            results.append(i)
+        except FileExistsError:
+            pass
+
+    threads = [threading.Thread(target=writer, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 1 and read_json(target) == {"writer": results[0]}
+    assert names(tmp_path) == ["plan.json"]
+
+
+def test_file_lock_exclusive_shared_and_released_on_exit(tmp_path):
+    lock = tmp_path / ".lock"
+    with FileLock(lock, shared=True), FileLock(lock, shared=True):  # shared locks coexist
+        with pytest.raises(LockedError, match=f"the data is locked by another process .*{lock}"):
+            FileLock(lock, what="the data").acquire()
+    with FileLock(lock):
+        with pytest.raises(LockedError, match=rf"\(pid {os.getpid()} on "):
+            FileLock(lock, shared=True).acquire()
+    code = f"from learn.io import FileLock; FileLock({str(lock)!r}).acquire(); import os; os._exit(0)"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)  # dies holding it
+    with FileLock(lock):  # the dead holder's lock went with it
+        pass
+
+
+def test_remove_temp_files_only_of_the_given_pids_and_names(tmp_path):
+    mine, theirs = temp_path(tmp_path / "a.npy"), temp_path(tmp_path / "b.npy")
+    theirs = theirs.with_name(theirs.name.replace(f".{os.getpid()}.", ".1."))
+    user = [tmp_path / ".notes.tmp", tmp_path / "x.tmp"]
+    for p in [mine, theirs, *user]:
+        p.write_text("x")
+    assert remove_temp_files(tmp_path, {os.getpid()}, names=lambda n: n == "zzz") == []
+    assert remove_temp_files(tmp_path, {os.getpid()}) == [mine]
+    assert sorted(names(tmp_path)) == sorted(p.name for p in [theirs, *user])
 
 
 def test_two_atomic_writes_on_one_target_get_different_temp_names(tmp_path):

@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import UserError
 from ..targets import KNOWN_INPUTS, PHYSICAL_LIMITS, TARGETS
+from .sources import INPUT_SUFFIXES, PredictInputError, _bad, open_inputs, strain_columns
 
 __all__ = ["PredictInputError", "OutOfRangeWarning", "InputChecker", "read_inputs", "validate_inputs",
            "resample_traces", "range_flags", "range_stats", "range_messages", "strain_columns",
            "INPUT_SUFFIXES", "MAX_ABS_STRAIN", "DEFAULT_MIN_ANGLES"]
 
-INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
 #: |strain| above this [-] (10 %) cannot be a liner gauge: most likely another unit was passed.
 MAX_ABS_STRAIN = 0.1
 #: Fewest angles per revolution that are resampled to the model's grid.
@@ -44,48 +43,8 @@ _GUESSES = {"pressure_kPa": ([("Pa", 1e-3), ("hPa (mbar)", 0.1), ("bar", 100.0),
             "speed_kmh": ([("m/h", 1e-3), ("m/min", 0.06), ("wheel rpm", 0.117)], (5, 250))}
 
 
-class PredictInputError(UserError, ValueError):
-    """An input file, array or model path that cannot be used (message says which and why)."""
-
-
 class OutOfRangeWarning(UserWarning):
     """An input lies outside the range seen in training (the prediction extrapolates)."""
-
-
-def _bad(msg):
-    raise PredictInputError(msg)
-
-
-def _ranges(prefix: str, numbers: list[int]) -> str:
-    """``strain_400..strain_499, strain_7`` for the sorted ``numbers``."""
-    parts, start = [], None
-    for i, x in enumerate(numbers):
-        if start is None:
-            start = x
-        if i + 1 == len(numbers) or numbers[i + 1] != x + 1:
-            parts.append(f"{prefix}{start}" if start == x else f"{prefix}{start}..{prefix}{x}")
-            start = None
-    return ", ".join(parts[:6]) + (f" and {len(parts) - 6} more range(s)" if len(parts) > 6 else "")
-
-
-def strain_columns(columns, source: str) -> list:
-    """The ``strain_k`` columns of a table in angle order; refuse any set but ``strain_0..strain_{K-1}``."""
-    found = [c for c in columns if str(c).startswith("strain_")]
-    index, extra = {}, []
-    for c in found:
-        tail = str(c)[len("strain_"):]
-        if tail.isdigit() and str(int(tail)) == tail:
-            index[int(tail)] = c
-        else:
-            extra.append(str(c))
-    k = max(index) + 1 if index else 0
-    missing = sorted(set(range(k)) - set(index))
-    if missing or extra:
-        what = ([f"missing {_ranges('strain_', missing)}"] if missing else []) + \
-               ([f"unexpected {', '.join(extra[:5])}{' ...' if len(extra) > 5 else ''}"] if extra else [])
-        _bad(f"{source}: strain columns must be exactly strain_0 .. strain_<K-1>, one per angle of a uniform "
-             f"revolution; {'; '.join(what)}")
-    return [index[i] for i in range(k)]
 
 
 def _numeric(name, a):
@@ -214,8 +173,6 @@ def read_inputs(path) -> dict:
 
     Only reads (:func:`learn.deploy.sources.open_inputs`); :func:`validate_inputs` checks.
     """
-    from .sources import open_inputs
-
     return open_inputs(path).read_all()
 
 

@@ -18,17 +18,55 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..config import UserError
 from ..targets import KNOWN_INPUTS, TARGETS
-from .inputs import INPUT_SUFFIXES, PredictInputError, strain_columns
 
-__all__ = ["InputSource", "open_inputs"]
+__all__ = ["PredictInputError", "InputSource", "open_inputs", "strain_columns", "INPUT_SUFFIXES"]
+
+INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
 
 _PER_TRACE = ("strain", *KNOWN_INPUTS, *TARGETS)  # arrays read batch by batch
 _NPY_MAGIC = b"\x93NUMPY"
 
 
+class PredictInputError(UserError, ValueError):
+    """An input file, array or model path that cannot be used (message says which and why)."""
+
+
 def _bad(msg):
     raise PredictInputError(msg)
+
+
+def _ranges(prefix: str, numbers: list[int]) -> str:
+    """``strain_400..strain_499, strain_7`` for the sorted ``numbers``."""
+    parts, start = [], None
+    for i, x in enumerate(numbers):
+        if start is None:
+            start = x
+        if i + 1 == len(numbers) or numbers[i + 1] != x + 1:
+            parts.append(f"{prefix}{start}" if start == x else f"{prefix}{start}..{prefix}{x}")
+            start = None
+    return ", ".join(parts[:6]) + (f" and {len(parts) - 6} more range(s)" if len(parts) > 6 else "")
+
+
+def strain_columns(columns, source: str) -> list:
+    """The ``strain_k`` columns of a table in angle order; refuse any set but ``strain_0..strain_{K-1}``."""
+    found = [c for c in columns if str(c).startswith("strain_")]
+    index, extra = {}, []
+    for c in found:
+        tail = str(c)[len("strain_"):]
+        if tail.isdigit() and str(int(tail)) == tail:
+            index[int(tail)] = c
+        else:
+            extra.append(str(c))
+    k = max(index) + 1 if index else 0
+    missing = sorted(set(range(k)) - set(index))
+    if missing or extra:
+        what = ([f"missing {_ranges('strain_', missing)}"] if missing else []) + \
+               ([f"unexpected {', '.join(extra[:5])}{' ...' if len(extra) > 5 else ''}"] if extra else [])
+        _bad(f"{source}: strain columns must be exactly strain_0 .. strain_<K-1>, one per angle of a uniform "
+             f"revolution; {'; '.join(what)}")
+    return [index[i] for i in range(k)]
 
 
 class InputSource:

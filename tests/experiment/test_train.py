@@ -171,6 +171,23 @@ def test_evaluate_refuses_other_heldout(tiny, tmp_path):
         evaluate(cfg)
 
 
+def test_unreachable_tracking_store_fails_before_training(tiny, tmp_path):
+    """Issue 11 case 9: the store is checked first (it was tried after the fit: 105 s of retries)."""
+    import socket
+    import time
+
+    from learn.config import ConfigError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        uri = f"http://127.0.0.1:{s.getsockname()[1]}"
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=rf"^logger.mlflow.tracking_uri='{uri}': the tracking server is not "
+                                          r"reachable .*; fix it or set logger=none"):
+        _train("ridge", tiny, tmp_path, [f"logger.mlflow.tracking_uri={uri}"])
+    assert time.monotonic() - t0 < 15 and not list(tmp_path.rglob("metrics.json"))
+
+
 def test_bad_config_errors(tiny, tmp_path):
     with pytest.raises(Exception, match="data.batch_size"):
         _train("ridge", tiny, tmp_path, ["data.batch_size=0"])

@@ -1,0 +1,246 @@
+"""scripts/predict.py as a hostile user meets it: the input is never overwritten, a gap in the
+strain columns, unit slips, a model without its card, broken files, clear messages, and memory
+that does not grow with the number of traces (issue 11, cases 1, 2, 6, 10, 11, 12)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from omegaconf import OmegaConf
+
+from learn.cli import one_line_errors
+from learn.deploy.runtime import NO_CARD_FLAG
+from learn.io import temp_target
+from tests.helpers import ROOT
+from tests.helpers.fs import mount_namespaces, run_on_tmpfs
+from tests.helpers.runs import exported
+
+
+@pytest.fixture(scope="module")
+def exp():
+    e = exported()
+    assert e["result"].returncode == 0, e["result"].stderr[-3000:]
+    return e
+
+
+@pytest.fixture(scope="module")
+def sample(exp):
+    with np.load(exp["out"] / "heldout_sample.npz") as z:
+        return {k: z[k] for k in ("strain", "pressure_kPa", "speed_kmh")}
+
+
+@pytest.fixture(scope="module")
+def app():
+    spec = importlib.util.spec_from_file_location("predict_app", ROOT / "scripts" / "predict.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return one_line_errors(module.run)  # the app's task function, as Hydra calls it
+
+
+def _predict(app, capsys, **cfg):
+    """Run the predict app in this process: (exit status, stdout, stderr)."""
+    try:
+        code = app(OmegaConf.create({k: str(v) if hasattr(v, "__fspath__") else v for k, v in cfg.items()}))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _table(arrays, columns=None):
+    strain = arrays["strain"]
+    cols = columns or [f"strain_{i}" for i in range(strain.shape[1])]
+    frame = pd.DataFrame(strain, columns=cols)
+    frame.insert(0, "speed_kmh", arrays["speed_kmh"])
+    frame.insert(0, "pressure_kPa", arrays["pressure_kPa"])
+    return frame
+
+
+def _one_error(code, err, needle):
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], err
+
+
+def test_output_equal_to_the_input_is_refused(exp, sample, app, capsys, tmp_path):
+    """Case 1: output=X.csv input=X.csv (or a link to it) never overwrites the input."""
+    inp = tmp_path / "traces.csv"
+    _table(sample).to_csv(inp, index=False)
+    before = inp.read_bytes()
+    os.link(inp, tmp_path / "hard.csv")
+    (tmp_path / "soft.csv").symlink_to(inp)
+    for out in (inp, tmp_path / "hard.csv", tmp_path / "soft.csv", tmp_path / "." / "traces.csv"):
+        code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=inp, output=out)
+        _one_error(code, err, "is the input file")
+    assert inp.read_bytes() == before
+
+
+@pytest.mark.parametrize("change, needle", [
+    (lambda c: [x for x in c if not 400 <= int(x[7:]) <= 499], "missing strain_400..strain_499"),
+    (lambda c: c[:-1] + ["strain_gauge_id"], "unexpected strain_gauge_id"),
+    (lambda c: c[:10] + c[11:] + ["strain_010"], "missing strain_10; unexpected strain_010"),
+])
+def test_strain_columns_must_be_exactly_0_to_k_minus_1(exp, sample, app, capsys, tmp_path, change, needle):
+    """Case 2: a gap in the strain columns is named instead of being resampled as a coarser grid."""
+    fine = {**sample, "strain": np.repeat(sample["strain"], 2, axis=1)}  # 512 columns
+    frame = _table(fine)
+    cols = change([c for c in frame.columns if c.startswith("strain_")])
+    frame = frame[["pressure_kPa", "speed_kmh"] + [c for c in cols if c in frame]].copy()
+    for c in cols:
+        if c not in frame:
+            frame[c] = 1e-4
+    frame.to_csv(tmp_path / "in.csv", index=False)
+    code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.csv",
+                            output=tmp_path / "p.csv")
+    _one_error(code, err, needle)
+    assert not (tmp_path / "p.csv").exists()
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("pressure_kPa", 250_000.0, "pressure_kPa must be <= 1000 kPa for a road tyre, got max 250000: looks like Pa"),
+    ("pressure_kPa", 2.5, "pressure_kPa must be >= 10 kPa for an inflated tyre, got min 2.5: looks like bar"),
+    ("speed_kmh", 860.0, "speed_kmh must be <= 400 km/h for a road tyre, got max 860: looks like"),
+])
+def test_physically_impossible_inputs_are_refused_with_the_likely_unit(exp, sample, app, capsys, tmp_path,
+                                                                        key, value, needle):
+    """Case 6: pressure in Pa gave a negative tread depth with exit 0; now refused, nothing written."""
+    arrays = {**sample, key: np.full(len(sample["strain"]), value)}
+    _table(arrays).to_csv(tmp_path / "in.csv", index=False)
+    code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.csv",
+                            output=tmp_path / "p.csv")
+    _one_error(code, err, needle)
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_a_model_without_its_card_needs_allow_missing_card(exp, sample, app, capsys, tmp_path):
+    """Case 6: a model copied without its card is refused; allowed, the output says so."""
+    shutil.copy(exp["out"] / "cnn.onnx", tmp_path / "cnn.onnx")
+    np.savez(tmp_path / "in.npz", **sample)
+    args = dict(model=tmp_path / "cnn.onnx", input=tmp_path / "in.npz", output=tmp_path / "p.csv")
+    code, _, err = _predict(app, capsys, **args)
+    _one_error(code, err, "has no card cnn.card.json next to it")
+    assert not (tmp_path / "p.csv").exists()
+    code, out, err = _predict(app, capsys, **args, allow_missing_card=True)
+    assert code == 0 and "has no card" in err and "ranges unchecked" in out, err
+    frame = pd.read_csv(tmp_path / "p.csv")
+    assert (frame["out_of_training_range"] == NO_CARD_FLAG).all() and len(frame) == len(sample["strain"])
+
+
+def test_broken_files_give_one_line(exp, sample, app, capsys, tmp_path):
+    """Case 10: truncated .npz, corrupt card JSON, output= an existing directory (no temp left)."""
+    np.savez_compressed(tmp_path / "full.npz", **sample)
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "full.npz").read_bytes()[:3000])
+    code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "cut.npz",
+                            output=tmp_path / "p.csv")
+    _one_error(code, err, "is not a readable .npz archive (truncated, or not a zip file")
+    shutil.copy(exp["out"] / "cnn.onnx", tmp_path / "cnn.onnx")
+    (tmp_path / "cnn.card.json").write_text('{"training_ranges": {"pressure_kPa": [1')
+    code, _, err = _predict(app, capsys, model=tmp_path / "cnn.onnx", input=tmp_path / "full.npz",
+                            output=tmp_path / "p.csv")
+    _one_error(code, err, f"model card '{tmp_path / 'cnn.card.json'}' is not valid JSON")
+    (tmp_path / "out.csv").mkdir()
+    code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "full.npz",
+                            output=tmp_path / "out.csv")
+    _one_error(code, err, "is an existing directory")
+    assert not [p for p in tmp_path.rglob("*") if temp_target(p)]
+
+
+@pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm for a read-only file system")
+def test_read_only_output_directory_is_one_line(exp, tmp_path):
+    """Case 10: a read-only output directory (even for root: a read-only mount)."""
+    mnt = tmp_path / "ro"
+    code = f"""
+import json, subprocess, sys
+p = subprocess.run([sys.executable, "scripts/predict.py", "model={exp['out'] / 'cnn.onnx'}",
+                    "input={exp['out'] / 'heldout_sample.npz'}", "output={mnt}/p.csv"], capture_output=True, text=True)
+print(json.dumps({{"rc": p.returncode, "stderr": p.stderr}}))
+"""
+    res = run_on_tmpfs(mnt, code, size="64k", read_only=True)
+    _one_error(res["rc"], res["stderr"], f"output='{mnt}/p.csv': directory '{mnt}' is not writable")
+
+
+def test_misleading_messages_now_name_the_problem(exp, sample, app, capsys, tmp_path):
+    """Case 11: a header-only CSV, strain in percent."""
+    _table(sample).iloc[:0].to_csv(tmp_path / "empty.csv", index=False)
+    args = dict(model=exp["out"] / "cnn.onnx", output=tmp_path / "p.csv")
+    code, _, err = _predict(app, capsys, input=tmp_path / "empty.csv", **args)
+    _one_error(code, err, f"input='{tmp_path / 'empty.csv'}' has a header but no data rows (0 traces)")
+    np.savez(tmp_path / "pct.npz", **{**sample, "strain": sample["strain"] * 100})
+    code, _, err = _predict(app, capsys, input=tmp_path / "pct.npz", **args)
+    _one_error(code, err, "looks like percent (divide by 100)")
+
+
+def test_range_warning_uses_the_configured_range(exp, sample, app, capsys, tmp_path):
+    """Case 11: the range is the sampling config's 20..120 km/h, not 20.0047..: 20 km/h is in range."""
+    sampling = exp["dataset"].manifest["config"]["sampling"]
+    lo, hi = sampling["speed_kmh"]["min"], sampling["speed_kmh"]["max"]
+    assert exp["dataset"].labels["speed_kmh"].min() > lo  # the draws never reach the bound itself
+    p_mid = 0.5 * (sampling["pressure_kPa"]["min"] + sampling["pressure_kPa"]["max"])
+    speeds = np.full(len(sample["strain"]), lo)
+    speeds[1] = lo - 5.0
+    np.savez(tmp_path / "in.npz", **{**sample, "speed_kmh": speeds, "pressure_kPa": np.full(len(speeds), p_mid)})
+    code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.npz",
+                            output=tmp_path / "p.csv")
+    assert code == 0
+    assert f"warning: speed_kmh: 1 of {len(speeds)} trace(s) outside the training range [{lo:g}, {hi:g}] km/h" in err
+    flags = pd.read_csv(tmp_path / "p.csv", keep_default_na=False)["out_of_training_range"].tolist()
+    assert flags[1] == "speed_kmh" and flags.count("") >= len(speeds) - 2
+
+
+def test_batches_predict_exactly_what_one_batch_does(exp, sample, app, capsys, tmp_path):
+    """Case 12: batch boundaries change nothing (trace numbers, values, flags, header once)."""
+    strain = np.concatenate([sample["strain"]] * 5)
+    arrays = {"strain": strain, "pressure_kPa": np.linspace(150, 320, len(strain)),
+              "speed_kmh": np.float32(60.0)}
+    np.savez(tmp_path / "in.npz", **arrays)
+    frames = []
+    for batch in (3, 4096):
+        out = tmp_path / f"p{batch}.csv"
+        code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.npz",
+                                output=out, batch_size=batch)
+        assert code == 0, err
+        frames.append(pd.read_csv(out, keep_default_na=False))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+    assert frames[0]["trace"].tolist() == list(range(len(strain)))
+
+
+# Peak RSS of this process image: VmHWM (ru_maxrss would include the forking pytest process).
+MEASURE = """
+import json, sys, numpy as np
+from learn.deploy.runtime import load_model, predict_file
+hwm = lambda: int(next(l for l in open("/proc/self/status") if l.startswith("VmHWM")).split()[1])
+model = load_model(sys.argv[1])
+base = hwm()
+res = predict_file(model, sys.argv[2], sys.argv[3], batch_size=int(sys.argv[4]))
+print(json.dumps({"n": res["n_traces"], "base_kB": base, "peak_kB": hwm()}))
+"""
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads VmHWM from /proc")
+def test_predict_memory_does_not_grow_with_the_number_of_traces(exp, tmp_path):
+    """Case 12: peak RSS for 40,000 traces within a few MB of that for 2,000 (one batch was 5.7x
+    the input: 40,000 x 256 float32 is 41 MB, so about 230 MB more)."""
+    rng = np.random.default_rng(0)
+    base = np.load(exp["out"] / "heldout_sample.npz")["strain"].astype(np.float32)
+    peaks = {}
+    for n in (2_000, 40_000):
+        strain = base[rng.integers(0, len(base), n)] * rng.uniform(0.9, 1.1, (n, 1)).astype(np.float32)
+        np.savez(tmp_path / f"in{n}.npz", strain=strain, pressure_kPa=np.full(n, 230.0, np.float32),
+                 speed_kmh=np.full(n, 60.0, np.float32))
+        done = subprocess.run([sys.executable, "-c", MEASURE, str(exp["out"] / "cnn.onnx"),
+                               str(tmp_path / f"in{n}.npz"),
+                               str(tmp_path / f"p{n}.csv"), "1000"], capture_output=True, text=True, cwd=ROOT,
+                              env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        peaks[n] = json.loads(done.stdout.strip().splitlines()[-1])
+        assert peaks[n]["n"] == n and len(pd.read_csv(tmp_path / f"p{n}.csv")) == n
+    grow_MB = (peaks[40_000]["peak_kB"] - peaks[2_000]["peak_kB"]) / 1024
+    assert grow_MB < 20, peaks
