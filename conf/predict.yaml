@@ -10,7 +10,7 @@ output: ???
 # Traces with fewer angles than this are refused instead of resampled to the model's grid.
 min_angles: 256
 # Traces read, checked and predicted at a time: memory stays the same for any number of traces.
-batch_size: 4096
+batch_size: 1024
 # A model without its card (<stem>.card.json) is refused: the card holds the training ranges the
 # inputs are checked against. true predicts anyway, without range checks, and says so.
 allow_missing_card: false

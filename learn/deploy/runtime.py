@@ -186,7 +186,7 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
     return frame
 
 
-def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 4096,
+def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 1024,
                  min_angles: int = DEFAULT_MIN_ANGLES, on_batch=None) -> dict:
     """Predict every trace of an input file into a CSV, ``batch_size`` traces at a time.
 

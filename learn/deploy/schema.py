@@ -75,7 +75,7 @@ class PredictConfig:
     input: str = MISSING    # .npz, .csv or .parquet of traces
     output: str = MISSING   # .csv, one row per trace; never the input itself
     min_angles: int = 256   # traces with fewer angles per revolution are refused [-]
-    batch_size: int = 4096  # traces read and predicted at a time (memory does not grow with N) [-]
+    batch_size: int = 1024  # traces read and predicted at a time (memory does not grow with N) [-]
     allow_missing_card: bool = False  # predict with a model whose card is missing (no range checks)
 
     def __post_init__(self):
