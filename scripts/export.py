@@ -27,12 +27,8 @@ def main(cfg: DictConfig) -> None:
     ec = load(cfg, ExportConfig)  # every setting is checked (learn/deploy/schema.py) before any work
     from learn.deploy.export_run import export_run
 
-    registry = None
-    if ec.registry.enabled:
-        from learn.tracking import check_store
-
-        check_store(ec.registry.tracking_uri, "registry.tracking_uri", off="registry.enabled=false")
-        registry = {"name": ec.registry.name, "tracking_uri": ec.registry.tracking_uri}
+    registry = ({"name": ec.registry.name, "tracking_uri": ec.registry.tracking_uri}
+                if ec.registry.enabled else None)
     summary = export_run(ec.run_dir, ec.out_dir, cnn_name=ec.cnn_name, registry=registry,
                          n_parity=ec.n_parity, n_sample=ec.n_sample, quantize=ec.quantize,
                          seed=ec.seed, tolerance=dataclasses.asdict(ec.tolerance))

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
+from learn.cli import one_line_errors  # noqa: E402
 from physics import TireParameters  # noqa: E402
 from physics.studies import PAPER_TRENDS, STUDY_VARIABLE, case_trends, run_study  # noqa: E402
 
@@ -114,6 +115,7 @@ def print_summary(summary: dict, out_dir: str) -> None:
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="reproduce_paper")
+@one_line_errors
 def main(cfg: DictConfig) -> None:
     summary = reproduce(cfg)
     print_summary(summary, cfg.out_dir)

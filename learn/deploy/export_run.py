@@ -39,11 +39,16 @@ def export_run(run_dir, out_dir, *, cnn_name=None, registry=None, n_parity: int 
     given. Parity is measured on ``n_parity`` held-out traces; with ``tolerance``
     (``{"tread_depth_mm": .., "load_N": ..}``) a larger ONNX or .pt2 difference raises
     RuntimeError before the card is written or anything is registered (the int8 file is only
-    reported). Returns a summary dict.
+    reported). The registry's tracking store is checked before anything is exported.
+    Returns a summary dict.
     """
     for key, v in (("n_parity", n_parity), ("n_sample", n_sample)):
         if int(v) != v or v < 1:
             raise ConfigError(f"{key} must be an integer >= 1, got {v!r}")
+    if registry:  # before any work: an unusable store fails now, not after the export
+        from ..tracking import check_store
+
+        check_store(registry.get("tracking_uri"), "registry.tracking_uri", off="registry.enabled=false")
     run = resolve_models(run_dir)
     cnns = {n: p for n, p in run["models"].items() if str(p).endswith(".pt")}
     feats = {n: p for n, p in run["models"].items() if str(p).endswith(".skops")}

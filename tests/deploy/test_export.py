@@ -201,3 +201,18 @@ def test_card_path_names_the_model_not_the_format():
     assert card_path("a/cnn.onnx") == Path("a/cnn.card.json")
     assert card_path("a/cnn.pt2") == Path("a/cnn.card.json")
     assert card_path("a/cnn.int8.onnx") == Path("a/cnn.card.json")
+
+
+def test_unreachable_registry_fails_before_any_export(exp, tmp_path):
+    """Issue 11 case 9: the registry's store is checked first, not after the export."""
+    import socket
+
+    from learn.config import ConfigError
+    from learn.deploy.export_run import export_run
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        uri = f"http://127.0.0.1:{s.getsockname()[1]}"
+    with pytest.raises(ConfigError, match=rf"^registry.tracking_uri='{uri}': the tracking server is not reachable"):
+        export_run(exp["latest"], tmp_path / "out", registry={"name": "m", "tracking_uri": uri})
+    assert not (tmp_path / "out").exists()
