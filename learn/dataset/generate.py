@@ -38,7 +38,7 @@ from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
 from ..io import FileLock, flatten, read_json, remove_temp_files, temp_target, write_json
-from .integrity import check_files, read_manifest
+from .integrity import IncompleteDatasetError, check_files, read_manifest
 from .job import BLOCK, PHYSICS_LABELS, Job, build_job
 from .manifest import finalize
 from .reader import StrainDataset, open_dataset
@@ -171,8 +171,14 @@ def _make_shards(job: Job, pending: list[int], workers: int, progress: bool, pid
 
 def _verify(target: str, progress: bool) -> dict:
     path = Path(target)
-    read_manifest(path)  # not a (complete) dataset: a usage error, not corruption
-    problems = verify_dataset(path, progress=progress)
+    try:
+        read_manifest(path)
+    except IncompleteDatasetError:  # not a (complete) dataset: a usage error (exit 2), not corruption
+        raise
+    except DatasetError as err:  # an unreadable manifest is corruption
+        problems = [str(err)]
+    else:
+        problems = verify_dataset(path, progress=progress)
     for p in problems:
         print(f"verify: {p}")
     if problems:
