@@ -2,13 +2,22 @@
 
 ``scripts/generate.py`` is a thin Hydra front end to :func:`run`. A run:
 
-1. checks the whole config (:func:`build_job`) and fails, naming the key, before any work;
-2. writes ``plan.json`` (or checks that an existing one has the same data-defining config);
-3. makes every shard that is not complete, each with its own seeds derived from
+1. checks the whole config (:func:`build_job`) and the MLflow store, and fails, naming the
+   key, before any work;
+2. takes the dataset's lock (``.generate.lock``: exclusive for a whole run, shared plus the
+   shard's own lock for ``shard=i``); a second writer is refused and changes nothing;
+3. creates ``plan.json`` exclusively (or checks that the existing one has the same
+   data-defining config; another one is refused);
+4. makes every shard that is not complete, each with its own seeds derived from
    ``(seed, shard index)``, on a local process pool (``workers``) or, with ``shard=i``, only
-   shard ``i`` (one job of a Hydra multirun on a cluster launcher);
-4. writes ``labels.parquet``, the figure, ``datacard.md`` and last ``manifest.json``, and logs
+   shard ``i`` (one job of a Hydra multirun on a cluster launcher), checking the free space
+   before each shard;
+5. writes ``labels.parquet``, the figure, ``datacard.md`` and last ``manifest.json``, and logs
    one MLflow run with the dataset as an input.
+
+Whatever happens, the run's own temporary files (its process's and its workers') are removed,
+and nobody else's; a whole run also removes those of dead writers of this dataset, which it can
+tell apart because every live writer holds the lock.
 
 Data depend only on the data-defining config (tyre, sampling, sensor, storage, n_traces,
 seed): each shard is computed by one single-threaded process from its own seeds, so the bytes
@@ -21,9 +30,9 @@ The same steps make the drive layout (``conf/generate_drives.yaml``, ``layout: d
 
 from __future__ import annotations
 
-import multiprocessing
+import json
+import os
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -32,14 +41,29 @@ import pandas as pd
 from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
-from ..io import flatten, read_json, write_json
+from ..io import FileLock, flatten, read_json, remove_temp_files, temp_target, write_json
 from .drive_job import DriveJob, build_drive_job
 from .drive_shard import generate_drive_shard
+from .integrity import IncompleteDatasetError, check_files, read_manifest
 from .job import BLOCK, PHYSICS_LABELS, Job, build_job
 from .manifest import finalize
 from .reader import StrainDataset, open_dataset
 from .sampling import REGIMES, physics_inputs
-from .storage import FORMAT_VERSION, MANIFEST, PLAN, ShardWriter, shard_record, verify_dataset
+from .storage import (
+    FORMAT_VERSION,
+    LOCK,
+    MANIFEST,
+    PLAN,
+    DatasetError,
+    ShardWriter,
+    check_free_space,
+    is_dataset_file,
+    shard_bytes,
+    shard_lock_path,
+    shard_record,
+    verify_dataset,
+)
+from .workers import check_parent, run_pool
 
 __all__ = ["compose_config", "compose_drives_config", "generate_shard", "run", "make_tiny_dataset",
            "make_tiny_drive_dataset"]
@@ -69,12 +93,14 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
 
     t0 = time.perf_counter()
     start, n = job.shard_rows(index)
+    check_free_space(job.out_dir, shard_bytes(n, job.n_angles, job.store_clean), f"shard {index}")
     labels = job.plan.draw(job.tire, job.seed, start, n, index)
     inputs = physics_inputs(labels)
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
     rng = np.random.default_rng(np.random.SeedSequence(job.seed, spawn_key=(1, index)))
     sensor_labels = []
-    with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean) as w, \
+    with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean,
+                     before_commit=check_parent) as w, \
             threadpool_limits(1):
         for b in range(0, n, BLOCK):
             sl = slice(b, min(b + BLOCK, n))
@@ -97,21 +123,25 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
 
 
 def _check_plan(job: Job) -> None:
-    """Write plan.json, or refuse an out_dir that holds another plan's data."""
+    """Create plan.json exclusively, or refuse an out_dir that holds another plan's data."""
     path = job.out_dir / PLAN
-    if path.exists():
-        old = read_json(path)
-        if old.get("plan_hash") != job.plan_hash:
-            diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
-            raise ConfigError(
-                f"out_dir {job.out_dir} holds a dataset made with a different configuration "
-                f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
-            )
+    try:
+        write_json(path, {"format_version": FORMAT_VERSION, "plan_hash": job.plan_hash,
+                          "config": job.data_config}, exclusive=True)
         return
-    write_json(path, {"format_version": FORMAT_VERSION, "plan_hash": job.plan_hash,
-                      "config": job.data_config})
-
-
+    except FileExistsError:
+        pass
+    try:
+        old = read_json(path)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise DatasetError(f"{path} is not valid JSON (corrupted); it defines what {job.out_dir} holds, "
+                           "so nothing is touched: choose another out_dir or delete it") from None
+    if old.get("plan_hash") != job.plan_hash:
+        diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
+        raise ConfigError(
+            f"out_dir {job.out_dir} holds a dataset made with a different configuration "
+            f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
+        )
 
 
 def _diff(old, new):
@@ -119,7 +149,30 @@ def _diff(old, new):
     return [f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys if old.get(k) != new.get(k)]
 
 
-def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress: bool) -> int:
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def _remove_dead_writers_temps(out: Path) -> None:
+    """Temporary dataset files of writers that died (called only under the exclusive lock)."""
+    from .datacard import FIGURE
+
+    for d, names in ((out, is_dataset_file), (out / Path(FIGURE).parent, {Path(FIGURE).name}.__contains__)):
+        if not d.is_dir():
+            continue
+        dead = {t[1] for p in d.iterdir() if (t := temp_target(p)) is not None
+                and t[1] != os.getpid() and not _pid_alive(t[1])}
+        if dead:
+            remove_temp_files(d, dead, names=names)
+
+
+def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress: bool, pids: set[int]) -> int:
     """Make the pending shards; return the number of traces made."""
     from tqdm.auto import tqdm
 
@@ -133,19 +186,47 @@ def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress
                 made += generate_shard(job, i)["n_traces"]
                 bar.update(job.shard_rows(i)[1])
             return made
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx) as pool:
-            futures = {pool.submit(generate_shard, job, i): i for i in pending}
-            remaining = set(futures)
-            while remaining:
-                done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
-                for f in done:
-                    if f.exception() is not None:
-                        pool.shutdown(cancel_futures=True)
-                        raise f.exception()
-                    made += f.result()["n_traces"]
-                    bar.update(job.shard_rows(futures[f])[1])
+
+        def done(record):
+            nonlocal made
+            made += record["n_traces"]
+            bar.update(job.shard_rows(record["shard"])[1])
+
+        run_pool(generate_shard, job, pending, workers, done, pids)
     return made
+
+
+def _verify(target: str, progress: bool) -> dict:
+    path = Path(target)
+    try:
+        read_manifest(path)
+    except IncompleteDatasetError:  # not a (complete) dataset: a usage error (exit 2), not corruption
+        raise
+    except DatasetError as err:  # an unreadable manifest is corruption
+        problems = [str(err)]
+    else:
+        problems = verify_dataset(path, progress=progress)
+    for p in problems:
+        print(f"verify: {p}")
+    if problems:
+        print(f"verify: {target} is CORRUPTED ({len(problems)} problem(s)); delete the named shard's "
+              "shard-NNNNN.json record (for labels.parquet: manifest.json) and re-run the same "
+              "generate command to remake it")
+        raise SystemExit(1)
+    print(f"verify: {target} OK")
+    return {"status": "verified", "out_dir": target}
+
+
+def _manifest_of(out: Path, plan_hash: str) -> dict | None:
+    """The manifest if readable (None: absent or damaged, rewritten by this run); another plan's: refused."""
+    try:
+        manifest = read_manifest(out)
+    except DatasetError:
+        return None
+    if manifest.get("plan_hash") != plan_hash:
+        raise DatasetError(f"{out / MANIFEST} belongs to another configuration than {out / PLAN}; the "
+                           "directory is inconsistent and is left as it is: choose another out_dir")
+    return manifest
 
 
 def run(cfg) -> dict:
@@ -159,44 +240,65 @@ def run(cfg) -> dict:
     """
     plain = to_container(cfg)
     if isinstance(plain, dict) and plain.get("verify"):
-        problems = verify_dataset(Path(plain["verify"]), progress=bool(plain.get("progress", True)))
-        for p in problems:
-            print(f"verify: {p}")
-        if problems:
-            print(f"verify: {plain['verify']} is CORRUPTED ({len(problems)} problem(s)); delete the "
-                  "named shard's .json record and re-run the same generate command to remake it")
-            raise SystemExit(1)
-        print(f"verify: {plain['verify']} OK")
-        return {"status": "verified", "out_dir": plain["verify"]}
+        return _verify(str(plain["verify"]), bool(plain.get("progress", True)))
     drives = isinstance(plain, dict) and plain.get("layout") == "drives"
     job, options = build_drive_job(plain) if drives else build_job(plain)
+    if options["mlflow"].get("enabled"):
+        from ..tracking import check_store
+
+        check_store(options["mlflow"].get("tracking_uri"), "mlflow.tracking_uri")
     job.out_dir.mkdir(parents=True, exist_ok=True)
-    _check_plan(job)
+    shard = options["shard"]
+    pids = {os.getpid()}
+    with FileLock(job.out_dir / LOCK, shared=shard is not None, what=f"out_dir {job.out_dir}"):
+        try:
+            _check_plan(job)
+            if shard is not None:
+                with FileLock(shard_lock_path(job.out_dir, shard), blocking=True):
+                    return _run_shard(job, shard)
+            _remove_dead_writers_temps(job.out_dir)
+            return _run_all(job, options, pids)
+        finally:  # this run's own temporary files (a killed worker's too), nobody else's
+            remove_temp_files(job.out_dir, pids)
+            remove_temp_files(job.out_dir / "figures", pids)
+
+
+def _summary(job: Job | DriveJob) -> dict:
     summary = {"out_dir": str(job.out_dir), "n_traces": getattr(job, "n_traces", None), "generated": 0,
                "seconds": 0.0, "traces_per_s": None}
-    if drives:
+    if isinstance(job, DriveJob):
         summary.update(n_drives=job.n_drives, drives_generated=0, drives_per_s=None)
-    if options["shard"] is not None:
-        index = options["shard"]
-        t0 = time.perf_counter()
-        if shard_record(job.out_dir, index, job.plan_hash) is None:
-            record = generate_shard(job, index)
-            summary["generated"] = record["n_traces"]
-        summary["seconds"] = time.perf_counter() - t0
-        print(f"shard {index} of {job.n_shards} complete in {job.out_dir}")
-        return {**summary, "status": "shard", "shard": index}
-    pending = [i for i in range(job.n_shards) if shard_record(job.out_dir, i, job.plan_hash) is None]
-    manifest_path = job.out_dir / MANIFEST
-    if not pending and manifest_path.exists() and read_json(manifest_path).get("plan_hash") == job.plan_hash:
-        n = read_json(manifest_path).get("n_traces")
-        print(f"{job.out_dir} is already complete ({n} traces); nothing to do")
-        return {**summary, "n_traces": n, "status": "complete"}
-    manifest_path.unlink(missing_ok=True)
+    return summary
+
+
+def _run_shard(job: Job | DriveJob, index: int) -> dict:
+    summary = _summary(job)
     t0 = time.perf_counter()
-    generated = _make_shards(job, pending, options["workers"], options["progress"]) if pending else 0
+    if shard_record(job.out_dir, index, job.plan_hash) is None:
+        summary["generated"] = generate_shard(job, index)["n_traces"]
+    summary["seconds"] = time.perf_counter() - t0
+    print(f"shard {index} of {job.n_shards} complete in {job.out_dir}")
+    return {**summary, "status": "shard", "shard": index}
+
+
+def _run_all(job: Job | DriveJob, options: dict, pids: set[int]) -> dict:
+    summary = _summary(job)
+    pending = [i for i in range(job.n_shards) if shard_record(job.out_dir, i, job.plan_hash) is None]
+    manifest = _manifest_of(job.out_dir, job.plan_hash)
+    if not pending and manifest is not None:
+        try:
+            check_files(job.out_dir, manifest)
+            print(f"{job.out_dir} is already complete ({manifest['n_traces']} traces); nothing to do")
+            return {**summary, "n_traces": manifest["n_traces"], "status": "complete"}
+        except DatasetError as err:
+            print(f"repairing {job.out_dir}: {err}")
+    (job.out_dir / MANIFEST).unlink(missing_ok=True)  # this plan's, incomplete or damaged
+    t0 = time.perf_counter()
+    generated = _make_shards(job, pending, options["workers"], options["progress"], pids) if pending else 0
     seconds = time.perf_counter() - t0
     summary.update(generated=generated, seconds=seconds,
                    traces_per_s=generated / seconds if generated else None)
+    drives = isinstance(job, DriveJob)
     if drives:
         made = sum(job.shard_rows(i)[1] for i in pending)
         summary.update(drives_generated=made, drives_per_s=made / seconds if made else None)

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .inputs import PredictInputError, resample_traces
+from .inputs import resample_traces
+from .sources import PredictInputError
 
 __all__ = ["DRIVE_COLUMNS", "is_drive_model", "read_drive_ids", "predict_drives"]
 

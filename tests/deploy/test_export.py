@@ -65,10 +65,13 @@ def test_card_states_inputs_units_grid_ranges_metrics(exp):
     lab = exp["dataset"].labels
     held = [x for v in HELDOUT.values() for x in v]
     train = lab[~np.isin(lab["wear_mm"].round(3), held)]
-    assert card["training_ranges"]["pressure_kPa"] == pytest.approx(
-        [train["pressure_kPa"].min(), train["pressure_kPa"].max()])
-    assert card["training_ranges"]["speed_kmh"] == pytest.approx(
-        [train["speed_kmh"].min(), train["speed_kmh"].max()])
+    # The ranges are the configured sampling ranges (180..300 kPa, not the 182.3.. the draws of
+    # the training levels reached); the observed extremes are kept alongside.
+    sampling = exp["dataset"].manifest["config"]["sampling"]
+    for key in ("pressure_kPa", "speed_kmh", "load_N"):
+        assert card["training_ranges"][key] == [sampling[key]["min"], sampling[key]["max"]]
+        assert card["training_ranges_observed"][key] == pytest.approx([train[key].min(), train[key].max()])
+        assert card["training_ranges"][key][0] < card["training_ranges_observed"][key][0]
     assert not set(card["wear_levels_mm_train"]) & set(held)
     assert sorted(card["wear_levels_mm_train"]) == sorted(train["wear_mm"].round(3).unique())
     assert card["heldout_metrics"] == FAKE_METRICS
@@ -198,3 +201,18 @@ def test_card_path_names_the_model_not_the_format():
     assert card_path("a/cnn.onnx") == Path("a/cnn.card.json")
     assert card_path("a/cnn.pt2") == Path("a/cnn.card.json")
     assert card_path("a/cnn.int8.onnx") == Path("a/cnn.card.json")
+
+
+def test_unreachable_registry_fails_before_any_export(exp, tmp_path):
+    """Issue 11 case 9: the registry's store is checked first, not after the export."""
+    import socket
+
+    from learn.config import ConfigError
+    from learn.deploy.export_run import export_run
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        uri = f"http://127.0.0.1:{s.getsockname()[1]}"
+    with pytest.raises(ConfigError, match=rf"^registry.tracking_uri='{uri}': the tracking server is not reachable"):
+        export_run(exp["latest"], tmp_path / "out", registry={"name": "m", "tracking_uri": uri})
+    assert not (tmp_path / "out").exists()
