@@ -11,7 +11,13 @@ import dataclasses
 import math
 from dataclasses import dataclass, fields
 
-__all__ = ["TireParameters", "PAPER_205_55R16", "PER_TRACE_FIELDS"]
+__all__ = ["TireParameters", "PAPER_205_55R16", "PAPER_EXACT", "PER_TRACE_FIELDS", "CONFIG_KEYS",
+           "FOOTPRINT_MODELS", "TREAD_SHEAR_MODELS", "tire_from_config"]
+
+#: ``TireParameters.footprint``: how the Unitire shape factors are set (docs/physics.md, Sec. 5).
+FOOTPRINT_MODELS = ("load_dependent", "constant")
+#: ``TireParameters.tread_shear``: what deflects the tread bristles (docs/physics.md, Sec. 6).
+TREAD_SHEAR_MODELS = ("kinematic", "slip_only")
 
 
 @dataclass(frozen=True)
@@ -54,11 +60,15 @@ class TireParameters:
         Unitire pressure factors (Eqs. 21-22; Guo & Lu 2007): uniformity n [-] (2.0, a
         flat-topped passenger-tyre footprint), concave-convex lambda [-] (0.0) and skew
         Delta/a [-] (0.05, centre of pressure shifted forward, towards the leading edge, by
-        about a rolling-resistance coefficient 0.01 times R0 at a ~ 65 mm).
+        about a rolling-resistance coefficient 0.01 times R0 at a ~ 65 mm). With
+        ``footprint="load_dependent"`` n and lambda follow the operating point and these two
+        fields change meaning: ``unitire_n`` is the flattest uniformity the footprint reaches
+        before it turns concave (>= 1) and ``unitire_lambda`` an offset added to the law's
+        lambda (the tyre-to-tyre spread around the law); see :mod:`physics.footprint`.
     E_tread : float
         Effective compression modulus of the tread layer [Pa]. 5.0e6 (a grooved passenger tread
-        compound). Only used for the tread's share of the vertical deflection (Sec. 6 of
-        EQUATIONS.md); a worn, thinner tread compresses less.
+        compound). Only used for the tread's share of the vertical deflection
+        (docs/physics.md, Sec. 5.3); a worn, thinner tread compresses less.
     q_ra1, q_ra2 : float
         Contact-length coefficients of a = R0 (q_ra2 rho/R0 + q_ra1 sqrt(rho/R0)) [-]: 0.9,
         0.4 (de Hoogh's a = 0.4 R0 (rho/R0 + 2.25 sqrt(rho/R0)), MF-Swift form).
@@ -67,6 +77,24 @@ class TireParameters:
         only by the zeroth-order rotation frequency, Eq. 60.
     n_modes : int
         Number of ring modes in the modal sum (Sec. 4.1 uses 60).
+
+    Model variants (issue 9; docs/physics.md):
+
+    footprint : str
+        ``"load_dependent"`` (default): the Unitire n and lambda follow the load, pressure and
+        contact length through the membrane law of :func:`physics.footprint.footprint_shape`;
+        ``"constant"``: the paper's fixed shape factors ``unitire_n``, ``unitire_lambda``.
+    tread_shear : str
+        ``"kinematic"`` (default): the bristles are sheared by the belt's own kinematics (tip
+        speed from the ring's curvature) plus the slip, solved together with the ring;
+        ``"slip_only"``: the paper's brush, sheared by the imposed slip alone (Eq. 23).
+    footprint_centre_ratio : float
+        Centre line load of the load-dependent footprint over the inflation line load p0 b
+        [-]. 1.0: in the flattened centre of a radial tyre's footprint the contact pressure is
+        the inflation pressure (Clark, ed., Mechanics of Pneumatic Tires, NBS Monograph 122,
+        1971, Sec. 5, Eq. 5.9). Only used with ``footprint="load_dependent"``.
+
+    ``footprint="constant", tread_shear="slip_only"`` is the paper's model (:data:`PAPER_EXACT`).
     """
 
     R: float = 0.3023
@@ -90,10 +118,17 @@ class TireParameters:
     q_ra2: float = 0.4
     I_r: float = 0.6
     n_modes: int = 60
+    footprint: str = "load_dependent"
+    tread_shear: str = "kinematic"
+    footprint_centre_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name in _CHOICES:
+                if value not in _CHOICES[f.name]:
+                    raise ValueError(f"TireParameters.{f.name} must be one of {_CHOICES[f.name]}, got {value!r}")
+                continue
             if f.name == "n_modes":
                 if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= 2000:
                     raise ValueError(
@@ -103,6 +138,11 @@ class TireParameters:
             if not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"TireParameters.{f.name} must be a finite number, got {value!r}")
         check_parameter_values({f.name: getattr(self, f.name) for f in fields(self)}, "TireParameters.")
+
+    @property
+    def tread_surface_offset(self) -> float:
+        """Distance from the neutral line to the new tread surface h/2 + l [m]."""
+        return 0.5 * self.h + self.l
 
     @property
     def A(self) -> float:
@@ -133,7 +173,9 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "unitire_n": (0.5, 20.0, False), "unitire_lambda": (-1.0, 10.0, True),
     "unitire_skew": (-0.3, 0.3, False), "E_tread": _POSITIVE,
     "q_ra1": _POSITIVE, "q_ra2": (0.0, math.inf, False), "I_r": _POSITIVE,
+    "footprint_centre_ratio": (0.5, 2.0, False),
 }
+_CHOICES = {"footprint": FOOTPRINT_MODELS, "tread_shear": TREAD_SHEAR_MODELS}
 
 #: Fields that ``simulate_batch`` accepts as per-trace keyword arrays.
 PER_TRACE_FIELDS = tuple(_RANGES)
@@ -163,14 +205,25 @@ def check_parameter_values(values: dict, prefix: str = "") -> None:
     if "mu_s" in values and "mu_d" in values:
         if np.any(np.asarray(values["mu_d"]) > np.asarray(values["mu_s"])):
             raise ValueError(f"{prefix}mu_d (sliding friction) must not exceed mu_s (static)")
+    load_dependent = values.get("footprint", "constant") == "load_dependent"
+    if load_dependent and "unitire_n" in values and np.any(np.asarray(values["unitire_n"]) < 1.0):
+        v = np.asarray(values["unitire_n"], dtype=float)
+        raise ValueError(
+            f"{prefix}unitire_n must lie in [1, 20] with footprint='load_dependent' (the flattest "
+            f"uniformity the footprint law reaches), got {v.min():g}"
+        )
     if {"unitire_n", "unitire_lambda", "unitire_skew"} <= set(values):
         from .contact import unitire_coefficients
 
-        _, B = unitire_coefficients(values["unitire_n"], values["unitire_lambda"], values["unitire_skew"])
+        # The load-dependent law spans n in [1, unitire_n] and lambda >= unitire_lambda; |B|
+        # falls with n and with lambda, so n = 1, lambda = unitire_lambda is the worst case.
+        n_worst = 1.0 if load_dependent else values["unitire_n"]
+        _, B = unitire_coefficients(n_worst, values["unitire_lambda"], values["unitire_skew"])
         if np.any(np.abs(B) > 1):
             raise ValueError(
                 f"{prefix}unitire_skew too large for unitire_n / unitire_lambda: the pressure "
-                "would turn negative at a contact edge (need |B| <= 1 in Eq. 22)"
+                "would turn negative at a contact edge (need |B| <= 1 in Eq. 22"
+                + (", for every n in [1, unitire_n] of the load-dependent footprint)" if load_dependent else ")")
             )
     if "h" in values and "R" in values:
         if np.any(np.asarray(values["h"]) >= 0.2 * np.asarray(values["R"])):
@@ -179,3 +232,35 @@ def check_parameter_values(values: dict, prefix: str = "") -> None:
 
 #: The paper's 205/55R16 tyre (Table 1 plus the documented defaults above).
 PAPER_205_55R16 = TireParameters()
+
+#: The same tyre in the paper's own model: fixed Unitire factors, slip-only brush.
+PAPER_EXACT = TireParameters(footprint="constant", tread_shear="slip_only")
+
+#: Configuration keys (units in the name, ``conf/tire/*.yaml``) -> :class:`TireParameters` fields.
+CONFIG_KEYS = {
+    "R_m": "R", "h_m": "h", "b_m": "b", "l_m": "l", "y_m": "y", "E_Pa": "E",
+    "rho_kg_m3": "rho", "k_w_N_m2": "k_w", "k_v_N_m2": "k_v", "zeta": "zeta",
+    "k_x_N_m2": "k_x", "mu_s": "mu_s", "mu_d": "mu_d", "unitire_n": "unitire_n",
+    "unitire_lambda": "unitire_lambda", "unitire_skew": "unitire_skew",
+    "E_tread_Pa": "E_tread", "q_ra1": "q_ra1", "q_ra2": "q_ra2", "I_r_kg_m2": "I_r",
+    "n_modes": "n_modes", "footprint": "footprint", "tread_shear": "tread_shear",
+    "footprint_centre_ratio": "footprint_centre_ratio",
+}
+
+
+def tire_from_config(section, where: str = "tire") -> TireParameters:
+    """:class:`TireParameters` from a ``conf/tire`` mapping (keys of :data:`CONFIG_KEYS`).
+
+    ``name`` is an optional label; a missing key keeps the default. Raises ``ValueError``
+    naming the configuration key (``tire.zeta must lie in ...``) for an unknown key or a bad value.
+    """
+    unknown = sorted(set(section) - set(CONFIG_KEYS) - {"name"})
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(CONFIG_KEYS)}")
+    try:
+        return TireParameters(**{CONFIG_KEYS[k]: v for k, v in section.items() if k != "name"})
+    except (TypeError, ValueError) as err:
+        msg = str(err)
+        for key, field in CONFIG_KEYS.items():
+            msg = msg.replace(f"TireParameters.{field} ", f"{where}.{key} ")
+        raise ValueError(msg) from None

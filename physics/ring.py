@@ -110,6 +110,46 @@ def modal_stiffness(p, pressure_Pa, omega_rad_s, n):
     return K, c
 
 
+class _DynamicStiffness:
+    """D_n(Omega) = K_n + i n Omega sqrt(4 zeta^2 m_n (k0_n + Omega^2 k2_n)), rows restrictable."""
+
+    def __init__(self, K, k0, k2, m2z, n):
+        self.K, self.k0, self.k2, self.m2z, self.n = K, k0, k2, m2z, n
+
+    def __call__(self, omega_rad_s):
+        k_rot = self.k0 + omega_rad_s**2 * self.k2
+        if np.any(k_rot <= 0):
+            raise ValueError("omega_rad_s is above the ring's critical speed (a modal stiffness k_n <= 0)")
+        return self.K + 1j * (self.n * omega_rad_s) * np.sqrt(self.m2z * k_rot)
+
+    def take(self, rows):
+        def part(v):
+            return v[rows] if np.ndim(v) == 2 and v.shape[0] > 1 else v
+        return _DynamicStiffness(part(self.K), part(self.k0), part(self.k2), part(self.m2z), self.n)
+
+
+def dynamic_stiffness_of_speed(p, pressure_Pa, n):
+    """D_n(Omega) = K_n + i n Omega c_n(Omega) as a function of the wheel speed [N/m^2].
+
+    The same numbers as :func:`_dynamic_stiffness` (to rounding) with the speed-free parts
+    computed once: k_n of Eq. 47 is k0_n + Omega^2 rho A ((n^2 - 1)^2 - (1 + n^2)).
+    Per-trace parameters must be (B, 1) columns of one batch size B (rows can be taken).
+    """
+    K, _ = modal_stiffness(p, pressure_Pa, 0.0, n)
+    g = p if isinstance(p, dict) else p.__dict__
+    rhoA = g["rho"] * g["b"] * g["h"]
+    n2 = n.astype(float) ** 2
+    # k0: Eq. 47 at Omega = 0 (sigma0 A = p0 b R); k2: its Omega^2 coefficient.
+    E, I, R = g["E"], g["b"] * g["h"] ** 3 / 12.0, g["R"]
+    k0 = ((E * I * n2 / R**4 + pressure_Pa * g["b"] * R / R**2) * (n2 - 1) ** 2
+          + (pressure_Pa * g["b"] / R) * (n2 - 1) + g["k_v"] + g["k_w"] * n2)
+    k2 = rhoA * ((n2 - 1) ** 2 - (1 + n2))
+    m2z = 4.0 * g["zeta"] ** 2 * rhoA * (1 + n2)
+    B = max(np.shape(np.asarray(v))[0] if np.ndim(v) == 2 else 1 for v in (K, k0, k2, m2z))
+    return _DynamicStiffness(*(np.broadcast_to(v, (B,) + np.shape(v)[-1:]) if np.ndim(v) == 2 else v
+                               for v in (K, k0, k2, m2z)), n)
+
+
 def _dynamic_stiffness(p, pressure_Pa, omega_rad_s, n):
     """D_n = K_n + i n Omega c_n (EQUATIONS.md Sec. 4; the paper's A_n1, gamma_n of Eq. 54)."""
     K, c = modal_stiffness(p, pressure_Pa, omega_rad_s, n)

@@ -1,14 +1,19 @@
-"""Strain traces at the inner liner for operating points: contact solve + ring response.
+"""Strain traces at the inner liner for operating points: footprint, tread shear, ring response.
 
 ``simulate_batch`` is the vectorised entry point used for datasets; ``simulate`` is the same
-code for one operating point. Pipeline per trace (all traces at once, no Python loop):
+code for one operating point. Pipeline per trace (all traces at once, no Python loop;
+docs/physics.md, Sec. 2):
 
-1. bristle length l = l_new - wear, tread-tip radius R0 = R + h/2 + l, Omega = V / R0;
+1. bristle length l = l_new - wear, unloaded outer radius R0 = R + h/2 + l;
 2. contact half-length a, prescribed or from the deflection fixed point
-   a = R0 (q_ra2 rho/R0 + q_ra1 sqrt(rho/R0)) (EQUATIONS.md Sec. 6), with the vertical
+   a = R0 (q_ra2 rho/R0 + q_ra1 sqrt(rho/R0)) (docs/physics.md, Sec. 5.3), with the vertical
    deflection rho = ring centre deflection (undamped, vertical load) + tread compression;
-3. Unitire pressure (Eqs. 20-22) and brush stress (Eq. 23) on a uniform angle grid, projected
-   on the ring (Eq. 57), modal solution (Eqs. 50-54) and liner strain (Eqs. 58-59).
+3. Unitire pressure (Eqs. 20-22) with fixed or load-dependent shape factors
+   (:mod:`physics.footprint`), on a uniform angle grid;
+4. longitudinal stress: the paper's slip-only brush (Eq. 23) with Omega = V / R0, or the
+   kinematic brush solved together with the ring (:mod:`physics.coupled`), which also gives
+   the free-rolling radius R_e and Omega = V (1 + kappa) / R_e;
+5. projection on the ring (Eq. 57), modal solution (Eqs. 50-54), liner strain (Eqs. 58-59).
 """
 
 from __future__ import annotations
@@ -19,19 +24,17 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from .contact import brush_stress, project_on_ring, unitire_shape
+from .coupled import solve_kinematic, vertical_forces
+from .footprint import A_MAX_OVER_R0, shape_factors, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
-from .ring import _dynamic_stiffness, _fourier_basis, _generalised_forces, modal_stiffness
+from .ring import _dynamic_stiffness, _fourier_basis, _generalised_forces
 
 __all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate"]
 
-_GAUSS_NODES = 16  # Gauss-Legendre nodes in u for the contact fixed point
-_TABLE_POINTS = 512  # influence-function table over 0 <= phi <= _TABLE_PHI_MAX
-_TABLE_PHI_MAX = 0.6  # rad; above any contact angle a / R allowed by _A_MAX_OVER_R0
-_A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any more
-_FIXED_POINT_TOL_M = 1e-8
-_FIXED_POINT_MAX_ITER = 60
 _BLOCK = 1024  # traces per internal block
 _THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
+_RESULT_FIELDS = ("contact_half_length_m", "deflection_m", "Fx_N", "sliding_fraction", "omega_rad_s",
+                  "rolling_radius_m")
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,8 @@ class OperatingCondition:
         Forward speed [m/s], >= 0.
     slip_ratio : float
         Longitudinal slip ratio kappa = (Omega R_e - V)/V [-], |kappa| < 1; > 0 driving,
-        < 0 braking (SAE / ISO 8855).
+        < 0 braking (SAE / ISO 8855). R_e is the free-rolling radius (F_x = 0 at kappa = 0)
+        with the kinematic tread shear, R0 with the paper's slip-only brush.
     wear_m : float
         Tread wear [m], 0 <= wear < l.
     """
@@ -78,6 +82,10 @@ class SimulationResult:
         Share of the contact length where the tread slides [-].
     omega_rad_s : ndarray (n,) or float
         Wheel angular speed used [rad/s].
+    rolling_radius_m : ndarray (n,) or float
+        Effective rolling radius R_e [m]: V / Omega at free rolling (F_x = 0 at slip ratio 0);
+        the slip ratio is measured against it. The slip-only brush has no free-rolling shear,
+        so there it is the unloaded outer radius R0 that sets Omega = V / R0.
     """
 
     phi: np.ndarray
@@ -87,6 +95,7 @@ class SimulationResult:
     Fx_N: np.ndarray
     sliding_fraction: np.ndarray
     omega_rad_s: np.ndarray
+    rolling_radius_m: np.ndarray
 
 
 def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, overrides):
@@ -142,69 +151,12 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
     if "contact_half_length_m" in cols:
         R0 = p["R"] + 0.5 * p["h"] + l_new - cols["wear_m"]
         need("contact_half_length_m",
-             (cols["contact_half_length_m"] > 0) & (cols["contact_half_length_m"] < _A_MAX_OVER_R0 * R0),
-             f"(0, {_A_MAX_OVER_R0} * outer radius)")
-    # Every Unitire shape must stay non-negative (|B| <= 1); raises naming unitire_skew.
-    unitire_shape(np.zeros(1), p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
+             (cols["contact_half_length_m"] > 0) & (cols["contact_half_length_m"] < A_MAX_OVER_R0 * R0),
+             f"(0, {A_MAX_OVER_R0} * outer radius)")
+    if p["footprint"] == "constant":
+        # Every Unitire shape must stay non-negative (|B| <= 1); raises naming unitire_skew.
+        unitire_shape(np.zeros(1), p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
     return B, cols, p
-
-
-def _table_lookup(table, step, phi_abs):
-    """Linear interpolation of per-trace tables (B, T) on a uniform grid at phi_abs (B, M)."""
-    pos = phi_abs / step
-    i0 = np.minimum(pos.astype(np.int64), table.shape[1] - 2)
-    f = pos - i0
-    flat = i0 + (np.arange(table.shape[0]) * table.shape[1])[:, None]
-    lo, hi = table.ravel()[flat], table.ravel()[flat + 1]
-    return lo + f * (hi - lo)
-
-
-def _solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
-    """Contact half-length a [m] from the deflection fixed point (EQUATIONS.md Sec. 6).
-
-    The undamped ring's centre deflection under the vertical Unitire load is
-    -W(0) = (F_z / (2R)) sum_j w_j eta(u_j) H(|phi_j|),  H = cos(phi) G_c + sin(phi) G_s,
-    phi_j = a u_j / R (Gauss-Legendre nodes u_j, weights w_j; x = -R phi),
-    with G_c = (1/pi) sum n^2 cos(n phi)/K_n and G_s = (1/pi) sum n sin(n phi)/K_n, the
-    influence functions of a radial and a tangential load on W(0) (the vertical load carries
-    no bristle moment, see ``project_on_ring``). H is tabulated once per trace so that each iteration is a cheap lookup.
-    """
-    R, b = p["R"], p["b"]
-    n = np.arange(1, n_modes + 1)
-    K, _ = modal_stiffness(p, pressure, 0.0, n)  # (B, N), speed-free (EQUATIONS.md Sec. 4)
-    step = _TABLE_PHI_MAX / (_TABLE_POINTS - 1)
-    t = step * np.arange(_TABLE_POINTS)
-    cos_nt, sin_nt = np.cos(np.outer(n, t)), np.sin(np.outer(n, t))
-    G_c = ((n**2) / K) @ cos_nt / np.pi
-    G_s = (n / K) @ sin_nt / np.pi
-    H = np.cos(t) * G_c + np.sin(t) * G_s
-    u, wq = np.polynomial.legendre.leggauss(_GAUSS_NODES)
-    eta = unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])  # (B, M)
-    eta0 = unitire_shape(np.zeros(1), p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
-    weight = (Fz / (2 * R)) * wq * eta
-    tread_compliance = Fz * eta0 * l_cur / (b * p["E_tread"])  # rho_tread * 2a [m^2]
-
-    def deflection(a):
-        phi = np.minimum(np.abs(u) * a / R, _TABLE_PHI_MAX)
-        ring = np.sum(weight * _table_lookup(H, step, phi), axis=1, keepdims=True)
-        return ring + tread_compliance / (2 * a)
-
-    def contact_half_length(rho):
-        r = np.maximum(rho, 0.0) / R0
-        return np.minimum(R0 * (p["q_ra2"] * r + p["q_ra1"] * np.sqrt(r)), _A_MAX_OVER_R0 * R0)
-
-    a = contact_half_length(Fz / 2.0e5)  # start from a 200 kN/m tyre
-    for _ in range(_FIXED_POINT_MAX_ITER):
-        a_next = contact_half_length(deflection(a))
-        done = np.max(np.abs(a_next - a)) < _FIXED_POINT_TOL_M
-        a = a_next
-        if done:
-            break
-    else:
-        raise RuntimeError("contact half-length fixed point did not converge")
-    if np.any(a >= _A_MAX_OVER_R0 * R0 * (1 - 1e-9)):
-        raise ValueError("load_N too high for this pressure: the contact would exceed 0.45 R0")
-    return a
 
 
 def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m,
@@ -232,8 +184,9 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     **per_trace : array_like
         Per-trace values of any scalar field of :class:`TireParameters` (``mu_s``, ``mu_d``,
         ``k_x``, ``zeta``, ``k_w``, ``k_v``, ``E``, ``unitire_n``, ``unitire_lambda``,
-        ``unitire_skew``, ...) and ``contact_half_length_m`` [m] to prescribe a instead of
-        solving for it. Everything broadcasts together to n traces.
+        ``unitire_skew``, ``footprint_centre_ratio``, ...) and ``contact_half_length_m`` [m] to
+        prescribe a instead of solving for it. Everything broadcasts together to n traces.
+        The model variant (``params.footprint``, ``params.tread_shear``) is one per call.
 
     Returns
     -------
@@ -251,28 +204,54 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass.
     # The block's matrix products are small, so threaded BLAS costs more than it gains
     # (measured 3x slower on 2 busy cores); parallelise over processes instead.
-    parts = []
+    nm = params.n_modes
+    out = {k: np.empty(B) for k in _RESULT_FIELDS}
+    spectra = np.empty((B, 2 * nm + 2))  # liner-strain Fourier coefficients, real then imaginary
+
+    def rows(idx):
+        return {k: v[idx] for k, v in c.items()}, {k: (v[idx] if np.ndim(v) == 2 else v) for k, v in p.items()}
+
+    blocks = [slice(s, min(s + _BLOCK, B)) for s in range(0, B, _BLOCK)]
     with _THREADPOOLS.limit(limits=1, user_api="blas"):
-        for start in range(0, B, _BLOCK):
-            sl = slice(start, min(start + _BLOCK, B))
-            cb = {k: v[sl] for k, v in c.items()}
-            pb = {k: (v[sl] if np.ndim(v) == 2 else v) for k, v in p.items()}
-            parts.append(_simulate_block(pb, cb, params.n_modes, n_angles, load_grid))
+        if p["tread_shear"] == "slip_only" or B <= _BLOCK:
+            order = None
+        else:
+            # The coupled solve works on the block's common contact grid: blocks of similar
+            # contact length keep that grid short. Same numbers as unsorted, to rounding.
+            if "contact_half_length_m" not in c:
+                a = np.empty((B, 1))
+                for sl in blocks:
+                    cb, pb = rows(sl)
+                    l_cur = pb["l"] - cb["wear_m"]
+                    a[sl] = solve_contact_half_length(pb, cb["load_N"], cb["pressure_Pa"], l_cur,
+                                                      pb["R"] + 0.5 * pb["h"] + l_cur, nm)
+                c = {**c, "contact_half_length_m": a}
+            order = np.argsort(c["contact_half_length_m"][:, 0], kind="stable")
+        for sl in blocks:
+            idx = sl if order is None else order[sl]
+            cb, pb = rows(idx)
+            spectra[idx], diag = _simulate_block(pb, cb, nm, load_grid)
+            for k, v in diag.items():
+                out[k][idx] = v
+        # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi), one real product.
+        strain = np.empty((B, n_angles))
+        cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
+        for sl in blocks:
+            np.matmul(spectra[sl], cos_sin, out=strain[sl])
     phi_out = -np.pi + 2 * np.pi * np.arange(n_angles) / n_angles
-    cat = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
-    return SimulationResult(phi=phi_out, **cat)
+    return SimulationResult(phi=phi_out, strain=strain, **out)
 
 
-def _simulate_block(p, c, nm, n_angles, load_grid):
-    """simulate_batch on validated (B, 1) columns; returns a dict of result arrays."""
+def _simulate_block(p, c, nm, load_grid):
+    """simulate_batch on validated (B, 1) columns: strain spectra (B, 2(N+1)) and diagnostics."""
     Fz, pressure, slip = c["load_N"], c["pressure_Pa"], c["slip_ratio"]
     l_cur = p["l"] - c["wear_m"]
     R0 = p["R"] + 0.5 * p["h"] + l_cur
-    omega = c["speed_mps"] / R0
     if "contact_half_length_m" in c:
         a = c["contact_half_length_m"]
     else:
-        a = _solve_contact_half_length(p, Fz, pressure, l_cur, R0, nm)
+        a = solve_contact_half_length(p, Fz, pressure, l_cur, R0, nm)
+    n_u, lam = shape_factors(p, Fz, pressure, a)
 
     # Uniform load grid spanning the largest contact; smaller contacts are zero beyond a.
     h = 2 * np.pi / load_grid
@@ -282,31 +261,32 @@ def _simulate_block(p, c, nm, n_angles, load_grid):
     phi = key[0] + h * np.arange(key[2])  # ascending: leading edge first
     x = -p["R"] * phi  # the flattened inextensible ring: arc length = road length
     u = x / a
-    q_z = (Fz / (2 * a)) * unitire_shape(u, p["unitire_n"], p["unitire_lambda"], p["unitire_skew"])
-    tau, sliding = brush_stress(x, a, q_z, slip, p["k_x"], p["mu_s"], p["mu_d"])
-    q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, l_cur)
+    q_z = (Fz / (2 * a)) * unitire_shape(u, n_u, lam, p["unitire_skew"])
     dx = p["R"] * h
+    n = np.arange(nm + 1)
+    if p["tread_shear"] == "slip_only":
+        omega = c["speed_mps"] / R0
+        tau, sliding = brush_stress(x, a, q_z, slip, p["k_x"], p["mu_s"], p["mu_d"])
+        q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, l_cur)
+        C = _generalised_forces(key, q_w, q_v, q_beta, p["R"], nm) / _dynamic_stiffness(p, pressure, omega, n)
+        R_e = np.broadcast_to(R0, omega.shape)
+    else:
+        F_vert = vertical_forces(q_z, key, nm)
+        sol = solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm)
+        C, tau, sliding, R_e, omega = sol["C"], sol["tau"], sol["slide"], sol["rolling_radius"], sol["omega"]
     Fx = np.sum(tau * dx, axis=1)
     slide_frac = np.sum(sliding * dx, axis=1) / (2 * a[:, 0])
 
-    n = np.arange(nm + 1)
-    C = _generalised_forces(key, q_w, q_v, q_beta, p["R"], nm) / _dynamic_stiffness(p, pressure, omega, n)
     # Vertical deflection = ring centre deflection -W(0) + tread compression at the centre.
     tread = q_z[:, half:half + 1] * l_cur / (p["b"] * p["E_tread"])
     deflection = np.real(np.sum(1j * n * C, axis=1)) + tread[:, 0]
 
-    # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi),
-    # S_n = (z / R^2) i (n - n^3) C_n with z = -y, as one real matrix product.
+    # Liner strain (Eq. 59): eps = Re sum S_n exp(i n phi), S_n = (z / R^2) i (n - n^3) C_n, z = -y.
     S = (-p["y"] / p["R"] ** 2) * 1j * (n - n**3) * C
-    cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
-    strain = np.concatenate([S.real, -S.imag], axis=1) @ cos_sin
-    return {
-        "strain": strain,
-        "contact_half_length_m": a[:, 0].copy(),
-        "deflection_m": deflection,
-        "Fx_N": Fx,
-        "sliding_fraction": slide_frac,
-        "omega_rad_s": omega[:, 0].copy(),
+    return np.concatenate([S.real, -S.imag], axis=1), {
+        "contact_half_length_m": a[:, 0], "deflection_m": deflection, "Fx_N": Fx,
+        "sliding_fraction": slide_frac, "omega_rad_s": omega[:, 0],
+        "rolling_radius_m": np.broadcast_to(R_e, (len(a), 1))[:, 0],
     }
 
 
@@ -333,4 +313,5 @@ def simulate(params: TireParameters, condition: OperatingCondition | dict, **kwa
         Fx_N=float(r.Fx_N[0]),
         sliding_fraction=float(r.sliding_fraction[0]),
         omega_rad_s=float(r.omega_rad_s[0]),
+        rolling_radius_m=float(r.rolling_radius_m[0]),
     )

@@ -37,7 +37,7 @@ def reference_inputs():
 
 
 def paper_exact():
-    return TireParameters()
+    return TireParameters(footprint="constant", tread_shear="slip_only")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,354 @@
+"""Ring and brush solved together: the kinematic tread shear of docs/physics.md, Sec. 6.
+
+The ring is linear, so its modal amplitudes are C = (F_vert + F_tau) / D with F_vert from the
+fixed vertical load and F_tau from the longitudinal stress tau (Eq. 50); the stress depends on
+the ring through the belt curvature (:mod:`physics.shear`). The two are solved by a fixed point
+over tau, first at free rolling (kappa = 0; each step also moves mu = 1 / R_e towards F_x = 0
+by one Newton step), then, with R_e fixed, at the trace's own slip ratio. The iteration stops
+when no contact point's stress changes by more than ``SHEAR_TOL`` times the mean line load
+F_z / (2a); it converges by a factor of about 10 or more per step, in 4-8 steps (a test).
+
+Unit-free block kernels: (B, 1) columns and (B, G) grids, SI in and out, no loop over traces.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from .ring import dynamic_stiffness_of_speed
+from .shear import BristleField
+
+__all__ = ["SHEAR_TOL", "shear_projection", "vertical_forces", "solve_kinematic"]
+
+#: Convergence of the ring-brush fixed point: largest change of tau over F_z / (2a) [-].
+SHEAR_TOL = 1e-5
+_MU_TOL = 1e-8  # relative Newton step of mu = 1 / R_e at which free rolling is converged
+# Relative change of mu after which D(Omega = V mu) is recomputed during free rolling. Omega enters
+# D through the damping only: 1e-3 of Omega changes R_e by less than 1e-10 m (a test).
+_D_REFRESH = 1e-3
+_MAX_ITER = 60
+
+
+@lru_cache(maxsize=32)
+def shear_projection(key, n_modes):
+    """(G, 4(N+1)) real matrix taking tau on the grid to the modal forces of its ring loads.
+
+    The longitudinal stress tau puts q_w = -tau sin(phi), q_v = -tau cos(phi) and
+    q_beta = -l tau cos(phi) on the ring (Eq. 57, :func:`physics.contact.project_on_ring`), so
+    by Eq. 50 F_n = F0_n + (l / R) F1_n with
+    F0_n = (h/pi) sum_j tau_j (-cos phi_j - i n sin phi_j) e^{-i n phi_j} and
+    F1_n = (h/pi) sum_j tau_j (-(1 - n^2) cos phi_j) e^{-i n phi_j} (halved for n = 0).
+    Columns: Re F0, Im F0, Re F1, Im F1.
+    """
+    start, h, count = key
+    phi = start + h * np.arange(count)
+    n = np.arange(n_modes + 1)
+    cn, sn = np.cos(np.outer(phi, n)), np.sin(np.outer(phi, n))
+    a = -np.cos(phi)[:, None]
+    b = -n * np.sin(phi)[:, None]
+    c = -(1 - n**2) * np.cos(phi)[:, None]
+    M = np.concatenate([a * cn + b * sn, b * cn - a * sn, c * cn, -c * sn], axis=1) * (h / np.pi)
+    M[:, 0 :: n_modes + 1] *= 0.5
+    M.setflags(write=False)
+    return M
+
+
+@lru_cache(maxsize=32)
+def _vertical_projection(key, n_modes):
+    """(G, 2(N+1)) real matrix taking q_z to the modal forces of its ring loads (Re, Im).
+
+    q_w = -q_z cos(phi), q_v = q_z sin(phi) (Eq. 57 with tau = 0), so by Eq. 50
+    F_n = (h/pi) sum_j q_z,j (sin phi_j - i n cos phi_j) e^{-i n phi_j} (halved for n = 0).
+    """
+    start, h, count = key
+    phi = start + h * np.arange(count)
+    n = np.arange(n_modes + 1)
+    cn, sn = np.cos(np.outer(phi, n)), np.sin(np.outer(phi, n))
+    s, c = np.sin(phi)[:, None], np.cos(phi)[:, None]
+    M = np.concatenate([s * cn - n * c * sn, -(s * sn + n * c * cn)], axis=1) * (h / np.pi)
+    M[:, 0 :: n_modes + 1] *= 0.5
+    M.setflags(write=False)
+    return M
+
+
+def vertical_forces(q_z, key, n_modes):
+    """Modal forces F_n [N/m] (B, N+1) of the vertical line load q_z (B, G) alone (Eq. 50)."""
+    pr = q_z @ _vertical_projection(key, n_modes)
+    return pr[:, :n_modes + 1] + 1j * pr[:, n_modes + 1:]
+
+
+@lru_cache(maxsize=32)
+def _path_synthesis(key, n_modes):
+    """(2(N+1), G) rows (1 - n^2) cos(n phi_j) and (1 - n^2) sin(n phi_j) of R^2 K (Sec. 6.2)."""
+    start, h, count = key
+    phi = start + h * np.arange(count)
+    n = np.arange(n_modes + 1)
+    w = (1.0 - n**2)[:, None]
+    out = np.concatenate([w * np.cos(np.outer(n, phi)), w * np.sin(np.outer(n, phi))], axis=0)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=32)
+def _single(key, n_modes):
+    """float32 matrices for the products inside the fixed point: the plain transform and W.
+
+    T_m = sum_j tau_j e^{-i m phi_j}, m = 0..N+1 (columns Re, Im), from which the forces of
+    ``shear_projection`` follow by cos(phi) e^{-i n phi} = (e^{-i(n-1)phi} + e^{-i(n+1)phi}) / 2
+    and its sine analogue (half the columns of the direct projection; :func:`_forces_from_T`).
+    """
+    start, h, count = key
+    phi = start + h * np.arange(count)
+    m = np.arange(n_modes + 2)
+    T = np.concatenate([np.cos(np.outer(phi, m)), -np.sin(np.outer(phi, m))], axis=1).astype(np.float32)
+    W = _path_synthesis(key, n_modes).astype(np.float32)
+    T.setflags(write=False)
+    W.setflags(write=False)
+    return T, W
+
+
+def _forces_from_T(pr, lam, h, N1):
+    """Modal forces (Fr, Fi) (B, N+1) of the stress with plain transform pr = [Re T, Im T].
+
+    F_n = -(h / 2pi) [(1 + n) T_{n-1} + (1 - n) T_{n+1} + lam (1 - n^2) (T_{n-1} + T_{n+1})],
+    T_{-1} = conj(T_1), halved for n = 0 (Eq. 50 with the loads of Eq. 57).
+    """
+    M2 = N1 + 1
+    Tr, Ti = pr[:, :M2], pr[:, M2:]
+    n = np.arange(N1)
+    lo_r = np.concatenate([Tr[:, 1:2], Tr[:, :N1 - 1]], axis=1)  # T_{n-1}, with T_{-1} = conj(T_1)
+    lo_i = np.concatenate([-Ti[:, 1:2], Ti[:, :N1 - 1]], axis=1)
+    hi_r, hi_i = Tr[:, 1:], Ti[:, 1:]  # T_{n+1}
+    w = lam * (1.0 - n**2)
+    c_lo, c_hi = (1.0 + n) + w, (1.0 - n) + w
+    scale = np.full(N1, -h / (2 * np.pi))
+    scale[0] *= 0.5
+    return scale * (c_lo * lo_r + c_hi * hi_r), scale * (c_lo * lo_i + c_hi * hi_i)
+
+
+def _shear_forces(tau, M, l_over_R, N1):
+    """Modal forces [N/m] of the ring loads of the stress tau (B, G) [N/m] (Eq. 50)."""
+    pr = (tau.astype(M.dtype) @ M).astype(float)
+    return pr[:, :N1] + 1j * pr[:, N1:2 * N1] + l_over_R * (pr[:, 2 * N1:3 * N1] + 1j * pr[:, 3 * N1:])
+
+
+def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
+    """Coupled ring-brush solution of one block.
+
+    Parameters
+    ----------
+    p : dict
+        Tyre parameters, scalars or (B, 1) columns.
+    c : dict
+        Operating-point columns (B, 1): ``load_N``, ``pressure_Pa``, ``speed_mps``,
+        ``slip_ratio`` (kappa relative to the free-rolling radius).
+    key, phi : tuple, ndarray (G,)
+        Uniform load grid (start, step, count) [rad] and its angles, leading edge first.
+    a, l_cur, R0 : ndarray (B, 1)
+        Contact half-length, bristle length and unloaded outer radius [m].
+    q_z : ndarray (B, G)
+        Vertical line load [N/m].
+    F_vert : ndarray (B, N+1) complex
+        Modal forces of the vertical load alone [N/m].
+    nm : int
+        Number of modes N.
+
+    Returns
+    -------
+    dict
+        ``C`` modal amplitudes [m], ``tau`` [N/m] and ``slide`` weights on the grid,
+        ``rolling_radius`` R_e [m], ``omega`` [rad/s] (B, 1), ``iterations`` (free rolling,
+        slipping) of the fixed point.
+    """
+    R, k_x = p["R"], p["k_x"]
+    B, G = q_z.shape
+    N1 = nm + 1
+    n = np.arange(N1)
+
+    def col(v):
+        return np.broadcast_to(np.asarray(v, dtype=float), (B, 1)).copy()
+
+    x = -R * phi
+    inside = np.abs(x) <= a
+    M, W = shear_projection(key, nm), _path_synthesis(key, nm)
+    M32, W32 = _single(key, nm)
+    arg_le = col(-a / R) * n
+    D_of = dynamic_stiffness_of_speed(p, c["pressure_Pa"], n)
+    kappa, V = col(c["slip_ratio"]), col(c["speed_mps"])
+    xi = a - x
+    mu_s, mu_d = (np.broadcast_to(np.asarray(v, dtype=float), (B, 1)) for v in (p["mu_s"], p["mu_d"]))
+    bs = np.where(inside, (mu_s / k_x) * q_z, 0.0).astype(np.float32)
+    bd = np.where(inside, (mu_d / k_x) * q_z, 0.0).astype(np.float32)
+    prob = _Rows(
+        a=col(a), sum_xi=np.sum(xi * inside, axis=1, keepdims=True), R0=col(R0), z_t=col(0.5 * p["h"] + l_cur),
+        k_x=col(k_x),
+        lam=col(l_cur / R), V=V, inside=inside,
+        w_le=np.concatenate([np.cos(arg_le), np.sin(arg_le)], axis=1) * np.concatenate([1.0 - n**2] * 2),
+        tol=col(SHEAR_TOL * c["load_N"] / (2 * a * k_x)),  # on the deflection: tau = k_x e
+        F_vert=F_vert, mu=1.0 / col(R0), mu_D=np.full((B, 1), np.nan),
+        first_step=np.ones((B, 1), bool), slide=np.zeros((B, G), np.float32),
+        bristles=BristleField(inside, bs, bd),
+    )
+    prob.D_of = D_of  # per-trace parameters of D go with the rows, see _Rows.take
+    ctx = _Context(M32, W, W32, N1, x, key[1])
+    e, it_free = _anderson(lambda r, x_: ctx.free_rolling(r, x_), prob, np.zeros((B, G), np.float32),
+                           "free rolling")
+    mu = prob.mu
+    prob.mu_slip = (1.0 + kappa) * mu
+    omega = V * prob.mu_slip  # Omega = V (1 + kappa) / R_e
+    D = D_of(omega)
+    it_slip = 0
+    if np.any(kappa != 0):
+        ctx.stage(prob, D, prob.mu_slip)
+        e, it_slip = _anderson(lambda r, x_: ctx.slipping(r, x_), prob, e, "slipping")
+    tau = prob.k_x * e.astype(float)
+    C = (F_vert + _shear_forces(tau, M, prob.lam, N1)) / D
+    return {"C": C, "tau": tau, "slide": prob.slide.astype(float), "rolling_radius": 1.0 / mu, "omega": omega,
+            "iterations": (it_free, it_slip)}
+
+
+class _Rows:
+    """Per-trace arrays of the coupled problem; ``take`` restricts them to some traces."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+    def take(self, rows):
+        out = _Rows()
+        for k, v in self.__dict__.items():
+            if k == "D_of":
+                out.D_of = v.take(rows)
+            elif isinstance(v, BristleField):
+                out.__dict__[k] = v.take(rows)
+            else:
+                out.__dict__[k] = v[rows]
+        return out
+
+    def put(self, rows, other, names):
+        """Write ``names`` of the restricted ``other`` back into rows ``rows``."""
+        for k in names:
+            self.__dict__[k][rows] = other.__dict__[k]
+
+
+class _Context:
+    """The two maps of the fixed point (free rolling, slipping) on a set of rows.
+
+    The iterate (the bristle deflection e) and the per-point work run in float32: every term
+    that enters the deflection is of its own size once mu_ref P_vert - xi, the one cancelling
+    difference, has been formed in float64 (``stage``), so the rounding (about 1e-7 of e,
+    1e-11 m) stays far below the tolerance SHEAR_TOL F_z / (2 a k_x) (3e-8 m at 3.8 kN).
+    """
+
+    def __init__(self, M32, W, W32, N1, x, h):
+        self.M32, self.W, self.W32, self.N1, self.x, self.h = M32, W, W32, N1, x, h
+
+    def stage(self, r, D, mu_ref):
+        """Fix the ring's dynamic stiffness D (B, N+1) and the reference mu of the iterate."""
+        Cv = r.F_vert / D
+        cs = np.concatenate([Cv.real, -Cv.imag], axis=1)
+        P_vert = cs @ self.W
+        P_vert -= np.sum(cs * r.w_le, axis=1, keepdims=True)
+        P_vert *= r.z_t
+        xi = r.a - self.x
+        P_vert += r.R0 * xi
+        r.Pv32 = P_vert.astype(np.float32)
+        r.Q32 = (mu_ref * P_vert - xi).astype(np.float32)  # e_adh of the vertical load alone
+        r.mu_ref = mu_ref
+        inv = r.k_x / D  # C = k_x (Fr + i Fi) / D with F = pr0 + lam pr2 + i (pr1 + lam pr3)
+        r.a1, r.a2 = inv.real, inv.imag
+
+    def shear_path(self, r, e, scale):
+        """scale * z_t R^2 (K - K_le) of the ring under the stress k_x e (B, G), float32 [m^2]."""
+        Fr, Fi = _forces_from_T((e @ self.M32).astype(float), r.lam, self.h, self.N1)
+        cs = np.concatenate([r.a1 * Fr - r.a2 * Fi, -(r.a2 * Fr + r.a1 * Fi)], axis=1)
+        cs *= scale * r.z_t
+        S = cs.astype(np.float32) @ self.W32
+        S -= np.sum(cs * r.w_le, axis=1, keepdims=True).astype(np.float32)
+        return S
+
+    def free_rolling(self, r, e):
+        """One step at kappa = 0: ring, one Newton step of mu towards F_x = 0, bristles."""
+        if np.any(~(np.abs(r.mu - r.mu_D) <= _D_REFRESH * r.mu)):
+            self.stage(r, r.D_of(r.V * r.mu), r.mu)
+            r.mu_D = r.mu.copy()
+        S = self.shear_path(r, e, 1.0)
+        P = S + r.Pv32
+        if r.first_step.any():  # full-adhesion root, then Newton steps on the stick/slip pattern
+            sum_P = np.sum(P * r.inside, axis=1, keepdims=True, dtype=float)
+            r.mu = np.where(sum_P > 0, r.sum_xi / np.where(sum_P > 0, sum_P, 1.0), r.mu)
+            r.first_step[:] = False
+        E = (r.mu - r.mu_ref).astype(np.float32) * r.Pv32
+        E += r.Q32
+        S *= r.mu.astype(np.float32)
+        E += S
+        g, dedmu, r.slide = r.bristles.deflection(E, P)
+        dF = np.sum(dedmu, axis=1, keepdims=True, dtype=float)
+        step = np.sum(g, axis=1, keepdims=True, dtype=float) / np.where(dF > 0, dF, np.inf)
+        r.mu = r.mu - step
+        dedmu *= step.astype(np.float32)
+        g -= dedmu
+        return g, np.abs(step[:, 0]) < _MU_TOL * r.mu[:, 0]
+
+    def slipping(self, r, e):
+        """One step at the trace's slip ratio, R_e fixed (``stage`` at mu_ref = mu_slip)."""
+        E = self.shear_path(r, e, r.mu_slip)
+        E += r.Q32
+        g, _, r.slide = r.bristles.deflection(E)
+        return g, np.ones(e.shape[0], bool)
+
+
+def _anderson(step, prob, x, what):
+    """Fixed point x = g(x) of ``step(rows, x) -> (g, row_ok)`` with Anderson(1) mixing.
+
+    Per trace: x_{k+1} = g_k - gamma_k (g_k - g_{k-1}), gamma_k = <f_k, df> / <df, df>,
+    f = g - x, df = f_k - f_{k-1} (plain iteration for the first step). A trace is done when
+    every |g - x| is below its tolerance ``prob.tol`` and ``row_ok`` holds; its g, ``mu`` and
+    ``slide`` go back into ``prob`` and the remaining traces go on alone (so that rounding noise
+    is not stirred by further mixing, and finished traces cost nothing). A trace whose residual
+    stops shrinking (mixing can cycle on the stick/slip switches) goes on with the plain
+    iteration, a contraction. Returns the g of every trace and the number of map evaluations.
+    """
+    B = x.shape[0]
+    out = np.empty_like(x)
+    rows = np.arange(B)
+    r = prob
+    f_prev = g_prev = r_prev = None
+    plain = np.zeros((B, 1), bool)
+    finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
+    for it in range(_MAX_ITER):
+        g, row_ok = step(r, x)
+        f = g - x
+        res = np.max(np.abs(f), axis=1).astype(float) / r.tol[:, 0]
+        done = row_ok & (res <= 1.0)
+        new = done & ~finished
+        if new.any():
+            out[rows[new]] = g[new]
+            prob.put(rows[new], r.take(new), ("mu", "slide"))
+            finished |= new
+            if finished.all():
+                return out, it + 1
+        if r_prev is not None:
+            plain[:, 0] |= res > 0.5 * r_prev
+        if f_prev is None:
+            x = g
+        else:
+            df = f_prev
+            np.subtract(f, f_prev, out=df)
+            num = np.einsum("ij,ij->i", f, df)[:, None]
+            den = np.einsum("ij,ij->i", df, df)[:, None]
+            gamma = np.where((den > 0) & ~plain, num / np.where(den > 0, den, 1.0), 0.0).astype(np.float32)
+            x = g_prev
+            np.subtract(g, g_prev, out=x)
+            x *= -gamma
+            x += g
+        x[finished] = g[finished]
+        f_prev, g_prev, r_prev = f, g, res
+        if finished.any() and (np.count_nonzero(finished) > 0.3 * finished.size or it >= 6):
+            keep = ~finished
+            rows, r, x, f_prev, g_prev, r_prev, plain, finished = (
+                rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
+                finished[keep])
+    raise RuntimeError(f"ring-brush fixed point ({what}): {rows.size} trace(s) did not converge in "
+                       f"{_MAX_ITER} steps")
