@@ -24,11 +24,11 @@ __all__ = ["SHEAR_TOL", "shear_projection", "vertical_forces", "solve_kinematic"
 
 #: Convergence of the ring-brush fixed point: largest change of tau over F_z / (2a) [-].
 SHEAR_TOL = 1e-5
-_MU_TOL = 1e-8  # relative Newton step of mu = 1 / R_e at which free rolling is converged
+_MU_TOL = 5e-8  # relative Newton step of mu = 1 / R_e at which free rolling is converged
 # Relative change of mu after which D(Omega = V mu) is recomputed during free rolling. Omega enters
 # D through the damping only: 1e-3 of Omega changes R_e by less than 1e-10 m (a test).
 _D_REFRESH = 1e-3
-_MAX_ITER = 60
+_MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (see _solve_stage)
 
 
 @lru_cache(maxsize=32)
@@ -192,9 +192,12 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
         bristles=BristleField(inside, bs, bd),
     )
     prob.D_of = D_of  # per-trace parameters of D go with the rows, see _Rows.take
+    prob.mu_s_used = mu_s.copy()
+    prob.bd64 = np.where(inside, (mu_d / k_x) * q_z, 0.0)
+    prob.q_over_kx = np.where(inside, q_z / k_x, 0.0)
     ctx = _Context(M32, W, W32, N1, x, key[1])
-    e, it_free = _anderson(lambda r, x_: ctx.free_rolling(r, x_), prob, np.zeros((B, G), np.float32),
-                           "free rolling")
+    e, it_free = _solve_stage(lambda r, x_: ctx.free_rolling(r, x_), prob, np.zeros((B, G), np.float32),
+                              "free rolling", mu_d)
     mu = prob.mu
     prob.mu_slip = (1.0 + kappa) * mu
     omega = V * prob.mu_slip  # Omega = V (1 + kappa) / R_e
@@ -202,11 +205,50 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     it_slip = 0
     if np.any(kappa != 0):
         ctx.stage(prob, D, prob.mu_slip)
-        e, it_slip = _anderson(lambda r, x_: ctx.slipping(r, x_), prob, e, "slipping")
+        e, it_slip = _solve_stage(lambda r, x_: ctx.slipping(r, x_), prob, e, "slipping", mu_d)
     tau = prob.k_x * e.astype(float)
     C = (F_vert + _shear_forces(tau, M, prob.lam, N1)) / D
     return {"C": C, "tau": tau, "slide": prob.slide.astype(float), "rolling_radius": 1.0 / mu, "omega": omega,
-            "iterations": (it_free, it_slip)}
+            "iterations": (it_free, it_slip), "mu_s_used": prob.mu_s_used}
+
+
+#: Static friction used where the fixed point cycles, as fractions of the way from mu_d to mu_s.
+_STATIC_FRICTION_STEPS = (0.9, 0.75, 0.5, 0.25, 0.0)
+
+
+def _solve_stage(step, prob, x, what, mu_d):
+    """:func:`_anderson`, and for the traces whose fixed point cycles the stick/slip bistability fix.
+
+    With mu_s > mu_d a bristle that touches the static bound anywhere drops to the sliding bound,
+    so the stress can jump when the adhesion deflection grazes the bound (at the centre dip of a
+    saddle footprint, say): the steady stick/slip state is then bistable and the iteration
+    cycles (about one trace in 50,000 of the default dataset's ranges). Such traces are solved
+    again with the static coefficient lowered towards mu_d in steps (``_STATIC_FRICTION_STEPS``)
+    until the fixed point exists; ``prob.mu_s_used`` records what was used (docs/physics.md,
+    Sec. 6.4). mu_s = mu_d has no hysteresis and always converges.
+    """
+    out, it, failed = _anderson(step, prob, x, what)
+    for f in _STATIC_FRICTION_STEPS:
+        if not failed.any():
+            break
+        rows = np.flatnonzero(failed)
+        sub = prob.take(rows)
+        mu_s_new = mu_d[rows] + f * (sub.mu_s_used - mu_d[rows])
+        bs = (mu_s_new * sub.q_over_kx).astype(np.float32)
+        sub.bristles = BristleField(sub.bristles.inside, bs, sub.bristles.bd)
+        sub.first_step[:] = False
+        sub_out, sub_it, sub_failed = _anderson(step, sub, x[rows], what)
+        ok = ~sub_failed
+        out[rows[ok]] = sub_out[ok]
+        sub.mu_s_used = mu_s_new
+        prob.put(rows[ok], sub.take(ok), ("mu", "slide", "mu_s_used"))
+        prob.bristles.bs[rows[ok]] = bs[ok]
+        it = max(it, sub_it)
+        failed[rows[ok]] = False
+    if failed.any():
+        raise RuntimeError(f"ring-brush fixed point ({what}): {np.count_nonzero(failed)} trace(s) did not "
+                           "converge even without static friction")
+    return out, it
 
 
 class _Rows:
@@ -308,7 +350,8 @@ def _anderson(step, prob, x, what):
     ``slide`` go back into ``prob`` and the remaining traces go on alone (so that rounding noise
     is not stirred by further mixing, and finished traces cost nothing). A trace whose residual
     stops shrinking (mixing can cycle on the stick/slip switches) goes on with the plain
-    iteration, a contraction. Returns the g of every trace and the number of map evaluations.
+    iteration, a contraction where the stick/slip map is continuous. Returns the g of every
+    trace, the number of map evaluations and the traces that did not converge in _MAX_ITER.
     """
     B = x.shape[0]
     out = np.empty_like(x)
@@ -328,7 +371,7 @@ def _anderson(step, prob, x, what):
             prob.put(rows[new], r.take(new), ("mu", "slide"))
             finished |= new
             if finished.all():
-                return out, it + 1
+                return out, it + 1, np.zeros(B, bool)
         if r_prev is not None:
             plain[:, 0] |= res > 0.5 * r_prev
         if f_prev is None:
@@ -350,5 +393,7 @@ def _anderson(step, prob, x, what):
             rows, r, x, f_prev, g_prev, r_prev, plain, finished = (
                 rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
                 finished[keep])
-    raise RuntimeError(f"ring-brush fixed point ({what}): {rows.size} trace(s) did not converge in "
-                       f"{_MAX_ITER} steps")
+    failed = np.zeros(B, bool)
+    failed[rows[~finished]] = True
+    out[rows[~finished]] = x[~finished]
+    return out, _MAX_ITER, failed

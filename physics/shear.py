@@ -66,9 +66,10 @@ class BristleField:
         -------
         e : ndarray (B, G)
             Bristle deflection [m] (zero outside the contact). At the first point of a sliding
-            stretch it is blended between the adhesion and the sliding value by the position of
-            the stick-to-slip crossing inside the preceding grid interval, which makes the
-            discrete stress continuous in every parameter (docs/physics.md, Sec. 6.3).
+            stretch it is sigma (theta bs + (1 - theta) bd), theta in [0, 1] the position of the
+            stick-to-slip crossing inside the preceding grid interval (0 at the point before, 1
+            at this one): the discrete stress is then continuous in every parameter and stays
+            within the friction bound (docs/physics.md, Sec. 6.3).
         dedmu : ndarray (B, G) or None
             d e / d mu with the stick and slip pattern held fixed [m^2] (None without ``P``).
         slide : ndarray (B, G)
@@ -106,10 +107,8 @@ class BristleField:
         e += slide * sigma[:, None] * bd  # stick and slide points are disjoint; dedmu = 0 there
         rows = np.flatnonzero(has)
         jr, sg, th = j_s[rows], sigma[rows], theta[rows]
-        e[rows, jr] = th * E[rows, jr] + (1 - th) * sg * bd[rows, jr]
+        e[rows, jr] = sg * (th * bs[rows, jr] + (1 - th) * bd[rows, jr])
         slide[rows, jr] = 1 - th
-        if dedmu is not None:
-            dedmu[rows, jr] = th * P[rows, jr]
         # Further stretches (re-adhesion, sliding again): the few traces that have them.
         rows = np.flatnonzero(again)
         j_r, sigma = j_r[rows], sigma[rows]
@@ -131,7 +130,7 @@ class BristleField:
             sel = np.flatnonzero(has)
             if sel.size == 0:
                 break
-            rows, j_s, c, lst, j_r0 = rows[sel], j_s[sel], c[sel], lst[sel], j_r[sel]
+            rows, j_s, c, lst = rows[sel], j_s[sel], c[sel], lst[sel]
             k = np.arange(rows.size)
             ea_s = E[rows, j_s] + c
             sigma = np.sign(ea_s)
@@ -141,15 +140,13 @@ class BristleField:
             j_r = np.where(again, np.argmax(stops, axis=1), lst + 1)
             sliding = (idx >= j_s[:, None]) & (idx < j_r[:, None])
             e_rows = np.where(sliding, sigma[:, None] * bd[rows], e[rows])
-            e_rows[k, j_s] = theta * ea_s + (1 - theta) * sigma * bd[rows, j_s]
+            e_rows[k, j_s] = sigma * (theta * bs[rows, j_s] + (1 - theta) * bd[rows, j_s])
             e[rows] = e_rows
             s_rows = np.where(sliding, 1.0, slide[rows])
             s_rows[k, j_s] = 1 - theta
             slide[rows] = s_rows
             if dedmu is not None:
-                d_rows = np.where(sliding, 0.0, dedmu[rows])
-                d_rows[k, j_s] = theta * (P[rows, j_s] - P[rows, j_r0 - 1])
-                dedmu[rows] = d_rows
+                dedmu[rows] = np.where(sliding, 0.0, dedmu[rows])
             sel = np.flatnonzero(again)
             rows, j_r, sigma = rows[sel], j_r[sel], sigma[sel]
         return e, dedmu, slide

@@ -34,7 +34,7 @@ __all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate
 _BLOCK = 1024  # traces per internal block
 _THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
 _RESULT_FIELDS = ("contact_half_length_m", "deflection_m", "Fx_N", "sliding_fraction", "omega_rad_s",
-                  "rolling_radius_m")
+                  "rolling_radius_m", "static_friction_used")
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,10 @@ class SimulationResult:
         Effective rolling radius R_e [m]: V / Omega at free rolling (F_x = 0 at slip ratio 0);
         the slip ratio is measured against it. The slip-only brush has no free-rolling shear,
         so there it is the unloaded outer radius R0 that sets Omega = V / R0.
+    static_friction_used : ndarray (n,) or float
+        Static friction coefficient of the stick/slip solve [-]: mu_s, except for the rare
+        operating points whose steady stick/slip state is bistable, where it is lowered towards
+        mu_d until the ring-brush fixed point exists (docs/physics.md, Sec. 6.4).
     """
 
     phi: np.ndarray
@@ -96,6 +100,7 @@ class SimulationResult:
     sliding_fraction: np.ndarray
     omega_rad_s: np.ndarray
     rolling_radius_m: np.ndarray
+    static_friction_used: np.ndarray
 
 
 def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, overrides):
@@ -270,10 +275,12 @@ def _simulate_block(p, c, nm, load_grid):
         q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, l_cur)
         C = _generalised_forces(key, q_w, q_v, q_beta, p["R"], nm) / _dynamic_stiffness(p, pressure, omega, n)
         R_e = np.broadcast_to(R0, omega.shape)
+        mu_s_used = np.broadcast_to(p["mu_s"], omega.shape)
     else:
         F_vert = vertical_forces(q_z, key, nm)
         sol = solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm)
         C, tau, sliding, R_e, omega = sol["C"], sol["tau"], sol["slide"], sol["rolling_radius"], sol["omega"]
+        mu_s_used = sol["mu_s_used"]
     Fx = np.sum(tau * dx, axis=1)
     slide_frac = np.sum(sliding * dx, axis=1) / (2 * a[:, 0])
 
@@ -287,6 +294,7 @@ def _simulate_block(p, c, nm, load_grid):
         "contact_half_length_m": a[:, 0], "deflection_m": deflection, "Fx_N": Fx,
         "sliding_fraction": slide_frac, "omega_rad_s": omega[:, 0],
         "rolling_radius_m": np.broadcast_to(R_e, (len(a), 1))[:, 0],
+        "static_friction_used": np.broadcast_to(mu_s_used, (len(a), 1))[:, 0],
     }
 
 
@@ -314,4 +322,5 @@ def simulate(params: TireParameters, condition: OperatingCondition | dict, **kwa
         sliding_fraction=float(r.sliding_fraction[0]),
         omega_rad_s=float(r.omega_rad_s[0]),
         rolling_radius_m=float(r.rolling_radius_m[0]),
+        static_friction_used=float(r.static_friction_used[0]),
     )

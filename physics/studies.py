@@ -11,14 +11,17 @@ import numpy as np
 from .parameters import TireParameters
 from .simulate import simulate_batch
 
-__all__ = ["trace_peaks", "run_study", "PAPER_TRENDS", "trend_direction", "STUDY_VARIABLE"]
+__all__ = ["trace_peaks", "run_study", "PAPER_TRENDS", "trend_direction", "case_trends", "STUDY_VARIABLE"]
 
 #: Which input each study sweeps.
 STUDY_VARIABLE = {"fig11": "load_N", "fig12": "pressure_kPa", "fig13": "wear_mm"}
 
 #: Trends the paper states, as the direction of each peak's MAGNITUDE when the study's
-#: variable increases (Sec. 4.2 for Figs. 11-12, Sec. 5 for Fig. 13); "trailing_minus_leading"
-#: is |trailing| - |leading| compressive magnitude (Nishiyama's wear indicator, Sec. 5).
+#: variable increases (Sec. 4.2 for Figs. 11-12, Sec. 5 for Fig. 13). "trailing_minus_leading"
+#: is the trailing minus the leading compressive strain, signed (eps_trail - eps_lead =
+#: |lead| - |trail|): Sec. 5 reports, after Nishiyama, that wear acts mainly on the trailing
+#: peak, whose compressive strain "should be smaller" with wear, and that "the difference
+#: between the trailing edge strain and the leading edge strain is increasing".
 PAPER_TRENDS = {
     "fig11": {"tensile": "decreases", "leading_compressive": "increases", "trailing_compressive": "increases"},
     "fig12": {"tensile": "increases", "leading_compressive": "decreases", "trailing_compressive": "decreases"},
@@ -63,7 +66,8 @@ def run_study(params: TireParameters, *, load_N, pressure_kPa, wear_mm, speed_km
     Inputs in the paper's units: load [N], pressure [kPa], wear [mm], speed [km/h]. Each case
     carries ``load_N``, ``pressure_kPa``, ``speed_kmh``, ``wear_mm``, ``slip_ratio``,
     ``tensile_peak_ue``, ``leading_compressive_peak_ue``, ``trailing_compressive_peak_ue``
-    (microstrain; compressive peaks negative), ``contact_length_mm`` and ``deflection_mm``.
+    (microstrain; compressive peaks negative), ``contact_length_mm``, ``deflection_mm``,
+    ``Fx_N`` (longitudinal force, + forward) and ``rolling_radius_mm`` (free-rolling radius R_e).
     """
     load, p_kpa, wear, v_kmh, slip = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (load_N, pressure_kPa, wear_mm, speed_kmh, slip_ratio))
@@ -80,6 +84,7 @@ def run_study(params: TireParameters, *, load_N, pressure_kPa, wear_mm, speed_km
             "contact_length_mm": float(2e3 * r.contact_half_length_m[i]),
             "deflection_mm": float(1e3 * r.deflection_m[i]),
             "Fx_N": float(r.Fx_N[i]),
+            "rolling_radius_mm": float(1e3 * r.rolling_radius_m[i]),
         }
         for i in range(load.size)
     ]
@@ -97,13 +102,17 @@ def trend_direction(values) -> str:
 
 
 def case_trends(cases) -> dict:
-    """Direction of each peak's magnitude along a study's cases (ordered by its variable)."""
+    """Direction of each peak's magnitude along a study's cases (ordered by its variable).
+
+    ``trailing_minus_leading`` is the direction of the signed difference of the compressive
+    strains, eps_trail - eps_lead (see :data:`PAPER_TRENDS`).
+    """
     t = np.array([c["tensile_peak_ue"] for c in cases])
-    lead = np.abs([c["leading_compressive_peak_ue"] for c in cases])
-    trail = np.abs([c["trailing_compressive_peak_ue"] for c in cases])
+    lead = np.array([c["leading_compressive_peak_ue"] for c in cases])
+    trail = np.array([c["trailing_compressive_peak_ue"] for c in cases])
     return {
         "tensile": trend_direction(t),
-        "leading_compressive": trend_direction(lead),
-        "trailing_compressive": trend_direction(trail),
+        "leading_compressive": trend_direction(np.abs(lead)),
+        "trailing_compressive": trend_direction(np.abs(trail)),
         "trailing_minus_leading": trend_direction(trail - lead),
     }

@@ -1,9 +1,13 @@
 """Recompute the paper's Figs. 11-13 and check its stated trends.
 
-    python scripts/reproduce_paper.py out_dir=runs/paper
+    python scripts/reproduce_paper.py out_dir=runs/paper [tire=paper_exact] [slip_ratio=0.02]
 
-Writes fig11.png, fig12.png, fig13.png and summary.json to ``out_dir``:
-{"fig11": [case, ...], "fig12": [...], "fig13": [...], "trends": {...}} (``physics.studies``).
+Wang et al., Sensors 2025, 25, 2490 (doi:10.3390/s25082490). Writes to ``out_dir``:
+fig11.png, fig12.png, fig13.png at the driving condition ``slip_ratio``, the same figures at free
+rolling (fig11_free_rolling.png, ...), and summary.json:
+{"fig11": [case, ...], "fig12": [...], "fig13": [...] (driving condition),
+ "free_rolling": {"fig11": [...], "fig12": [...], "fig13": [...]}, "trends": {...}}
+(cases and trends from ``physics.studies``; every case carries ``Fx_N`` and ``rolling_radius_mm``).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from physics import TireParameters  # noqa: E402
+from physics import tire_from_config  # noqa: E402
 from physics.studies import PAPER_TRENDS, STUDY_VARIABLE, case_trends, run_study  # noqa: E402
 
 TITLES = {
@@ -54,7 +58,8 @@ def plot_study(path: Path, name: str, result, cases, variable: str) -> None:
     ax_zoom.set_xlim(-35, 35)
     ax_zoom.legend(fontsize=8)
     slip = cases[0]["slip_ratio"]
-    fig.suptitle(f"{TITLES[name]}, {cases[0]['speed_kmh']:g} km/h, slip ratio {slip:+g}")
+    condition = "free rolling" if slip == 0 else f"slip ratio {slip:+g}"
+    fig.suptitle(f"{TITLES[name]}, {cases[0]['speed_kmh']:g} km/h, {condition}")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -69,20 +74,22 @@ def write_json_atomic(path: Path, obj) -> None:
 
 def reproduce(cfg: DictConfig) -> dict:
     """Run the three studies; write the figures and summary.json; return the summary."""
-    params = TireParameters(**OmegaConf.to_container(cfg.tire, resolve=True))  # validates the overrides
+    params = tire_from_config(OmegaConf.to_container(cfg.tire, resolve=True))  # validates the tyre
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {}
-    for name in ("fig11", "fig12", "fig13"):
-        result, cases = run_study(params, **study_inputs(cfg, name, cfg.slip_ratio))
-        summary[name] = cases
-        tmp = out / f".{name}.tmp.png"
-        plot_study(tmp, name, result, cases, STUDY_VARIABLE[name])
-        os.replace(tmp, out / f"{name}.png")
+    summary: dict = {"free_rolling": {}}
+    for slip, where, suffix in ((cfg.slip_ratio, summary, ""), (0.0, summary["free_rolling"], "_free_rolling")):
+        for name in ("fig11", "fig12", "fig13"):
+            result, cases = run_study(params, **study_inputs(cfg, name, slip))
+            where[name] = cases
+            tmp = out / f".{name}{suffix}.tmp.png"
+            plot_study(tmp, name, result, cases, STUDY_VARIABLE[name])
+            os.replace(tmp, out / f"{name}{suffix}.png")
+    trend_slips = sorted({float(s) for s in cfg.trend_slip_ratios} | {0.0, float(cfg.slip_ratio)})
     trends = {}
     for name in ("fig11", "fig12", "fig13"):
         by_slip = {}
-        for slip in cfg.trend_slip_ratios:
+        for slip in trend_slips:
             _, cases = run_study(params, **study_inputs(cfg, name, slip))
             by_slip[f"{slip:+g}"] = case_trends(cases)
         trends[name] = {
@@ -101,12 +108,13 @@ def reproduce(cfg: DictConfig) -> dict:
 def print_summary(summary: dict, out_dir: str) -> None:
     for name in ("fig11", "fig12", "fig13"):
         var = STUDY_VARIABLE[name]
-        print(f"\n{TITLES[name]}")
-        print(f"  {var:>13} tensile[ue] leading[ue] trailing[ue] contact[mm] deflection[mm]")
-        for c in summary[name]:
-            print(f"  {c[var]:13g} {c['tensile_peak_ue']:11.0f} {c['leading_compressive_peak_ue']:11.0f} "
-                  f"{c['trailing_compressive_peak_ue']:12.0f} {c['contact_length_mm']:11.1f} "
-                  f"{c['deflection_mm']:14.2f}")
+        for label, cases in (("driving", summary[name]), ("free rolling", summary["free_rolling"][name])):
+            print(f"\n{TITLES[name]}, {label} (slip ratio {cases[0]['slip_ratio']:+g})")
+            print(f"  {var:>13} tensile[ue] leading[ue] trailing[ue] contact[mm] deflection[mm]   Fx[N]  R_e[mm]")
+            for c in cases:
+                print(f"  {c[var]:13g} {c['tensile_peak_ue']:11.0f} {c['leading_compressive_peak_ue']:11.0f} "
+                      f"{c['trailing_compressive_peak_ue']:12.0f} {c['contact_length_mm']:11.1f} "
+                      f"{c['deflection_mm']:14.2f} {c['Fx_N']:7.0f} {c['rolling_radius_mm']:8.2f}")
         for feature, t in summary["trends"][name].items():
             ok = t["holds_at_slip_ratio"]
             print(f"  paper: {feature} {t['paper']}; model holds at slip ratio {ok if ok else 'none'}")

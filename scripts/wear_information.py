@@ -1,15 +1,23 @@
 """How much tread-depth information one trace carries: the Cramér-Rao bound against slip ratio.
 
-    python scripts/wear_information.py [--out runs/information] [--noise-ue 5]
+    python scripts/wear_information.py [--out runs/information] [--noise-ue 5] [--tire paper_exact]
+                                       [--grid-check 65536]
 
-For an operating point the liner trace is linearised (finite differences of
+For an operating point the liner trace is linearised (central finite differences of
 ``physics.simulate_batch``) in the unknowns: wear, load, slip ratio, and the nuisances of the
 default dataset with Gaussian priors of the same spread as its uniform ranges (friction,
 Unitire shape factors, damping, tyre-to-tyre stiffness, gauge gain, offset, drift and trigger
 jitter). With white gauge noise the Fisher information gives the lowest standard deviation any
-unbiased estimator of the wear can reach from that one trace. It shows why traces near free
-rolling cannot be read for wear (the bristle moment l * tau vanishes with the longitudinal
-stress, Eq. 57), and what a per-trace estimator can at best achieve on the default data.
+unbiased estimator of the wear can reach from that one trace. With the paper's slip-only brush
+(``--tire paper_exact``) a trace near free rolling says little about the tread (wear acts only
+through the bristle moment l * tau, Eq. 57, and tau vanishes with the slip); with the default
+kinematic tread shear the bristle lever l also shapes the free-rolling shear (docs/physics.md,
+Sec. 6), so wear stays visible there.
+
+The finite differences cross the stick-to-slip transition of the brush; the kinematic brush
+places it between grid points (docs/physics.md, Sec. 6.3), so the bound does not depend on the
+load grid. ``--grid-check N`` recomputes the first case on an N-point load grid and reports the
+largest relative change (written to the JSON as ``grid_check``).
 Writes ``wear_information.png`` and ``wear_information.json`` to ``--out``.
 """
 
@@ -25,51 +33,61 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from physics import PAPER_205_55R16, simulate_batch  # noqa: E402
+from physics import PAPER_205_55R16, PAPER_EXACT, simulate_batch  # noqa: E402
 
 SQ12 = np.sqrt(12.0)
 #: Nuisance parameters: nominal value and prior standard deviation (uniform ranges of
-#: conf/sampling/default.yaml turned into their standard deviation).
+#: conf/sampling/default.yaml turned into their standard deviation). With the load-dependent
+#: footprint unitire_n is the law's flattest uniformity and unitire_lambda its offset.
 PRIORS = {
     "mu_s": (0.9, 0.4 / SQ12), "unitire_n": (2.25, 1.5 / SQ12), "unitire_lambda": (0.15, 0.3 / SQ12),
     "unitire_skew": (0.05, 0.1 / SQ12), "zeta": (0.045, 0.03 / SQ12),
     "k_w": (9.5e5, 9.5e5 * 0.1 / SQ12), "k_v": (2.1e5, 2.1e5 * 0.1 / SQ12),
     "E": (6.0e8, 6.0e8 * 0.1 / SQ12), "k_x": (9.0e6, 9.0e6 * 0.2 / SQ12),
 }
+#: Central-difference half steps of the estimated quantities (wear [m], load [N], slip [-]) and
+#: of the nuisances (in prior standard deviations). Large enough that the fixed point's
+#: tolerance (about 1e-9 strain) stays far below the strain changes they cause.
+STEPS = {"wear_m": 1e-4, "load_N": 5.0, "slip_ratio": 2e-4}
+NUISANCE_STEP_SD = 0.05
+SLIPS = [-0.08, -0.05, -0.03, -0.02, -0.01, -0.005, -0.003, -0.002, -0.001, -0.0005,
+         0.0, 0.0005, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.04]
 
 
 def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3.6, wear_m=0.003,
                noise_ue=5.0, gain_pct=1.0, offset_ue=20.0, drift_ue=2.0, jitter_deg=0.2,
-               nuisances=True, params=PAPER_205_55R16):
+               nuisances=True, params=PAPER_205_55R16, load_grid=2048):
     """Cramér-Rao bounds (wear [mm], load [N]) for one trace at one operating point."""
-    nominal = {k: v for k, (v, _) in PRIORS.items()}
-
-    def trace(**change):
-        kw = {**nominal, **{k: v for k, v in change.items() if k in PRIORS}}
-        kw["mu_d"] = 0.8 * kw["mu_s"]
-        return simulate_batch(params, change.get("load_N", load_N), pressure_Pa, speed_mps,
-                              change.get("slip_ratio", slip_ratio), change.get("wear_m", wear_m), **kw).strain[0]
-
-    base = trace()
-    K = base.size
-    cols, prior_sd = [], []
-    for name, step, scale in (("wear_m", 1e-4, 1e-3), ("load_N", 5.0, 1.0), ("slip_ratio", 1e-4, 1.0)):
-        value = {"wear_m": wear_m, "load_N": load_N, "slip_ratio": slip_ratio}[name]
-        cols.append((trace(**{name: value + step}) - base) / step * scale)
-        prior_sd.append(None)  # what is being estimated has no prior
+    nominal = {"load_N": load_N, "slip_ratio": slip_ratio, "wear_m": wear_m, **{k: v for k, (v, _) in PRIORS.items()}}
+    steps = dict(STEPS)
     if nuisances:
-        for name, (value, sd) in PRIORS.items():
-            cols.append((trace(**{name: value + 0.01 * sd}) - base) / (0.01 * sd))
-            prior_sd.append(sd)
+        steps.update({k: NUISANCE_STEP_SD * sd for k, (_, sd) in PRIORS.items()})
+    rows = [dict(nominal)]
+    for name, step in steps.items():
+        for sign in (1.0, -1.0):
+            rows.append({**nominal, name: nominal[name] + sign * step})
+    cols = {k: np.array([r[k] for r in rows]) for k in nominal}
+    kw = {k: cols[k] for k in PRIORS}
+    kw["mu_d"] = 0.8 * kw["mu_s"]
+    traces = simulate_batch(params, cols["load_N"], pressure_Pa, speed_mps, cols["slip_ratio"], cols["wear_m"],
+                            load_grid=load_grid, **kw).strain
+    base = traces[0]
+    K = base.size
+    scale = {"wear_m": 1e-3}  # per mm
+    J_cols, prior_sd = [], []
+    for i, name in enumerate(steps):
+        d = (traces[1 + 2 * i] - traces[2 + 2 * i]) / (2 * steps[name])
+        J_cols.append(d * scale.get(name, 1.0))
+        prior_sd.append(PRIORS[name][1] if name in PRIORS else None)  # estimated quantities: no prior
     n = np.fft.rfftfreq(K, 1.0 / K)
     phi = -np.pi + 2 * np.pi * np.arange(K) / K
     sensor = [(base, gain_pct / 100), (np.ones(K), offset_ue * 1e-6), (phi / (2 * np.pi), drift_ue * 1e-6),
               (np.fft.irfft(1j * n * np.fft.rfft(base), K), np.radians(jitter_deg))]
     for col, sd in sensor:
         if sd > 0:
-            cols.append(col)
+            J_cols.append(col)
             prior_sd.append(sd)
-    J = np.stack(cols, axis=1)
+    J = np.stack(J_cols, axis=1)
     fisher = J.T @ J / (noise_ue * 1e-6) ** 2
     for i, sd in enumerate(prior_sd):
         if sd:
@@ -78,41 +96,58 @@ def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3
     return float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
 
 
+CASES = {
+    "default data": {},
+    "no tyre or footprint spread": {"nuisances": False},
+    "ideal gauge (0.5 ue noise only)": {"noise_ue": 0.5, "gain_pct": 0, "offset_ue": 0, "drift_ue": 0,
+                                        "jitter_deg": 0, "nuisances": False},
+}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/information")
     ap.add_argument("--noise-ue", type=float, default=5.0, help="white gauge noise [microstrain RMS]")
+    ap.add_argument("--tire", choices=("default", "paper_exact"), default="default",
+                    help="the default model or the paper's (fixed footprint, slip-only brush)")
+    ap.add_argument("--grid-check", type=int, default=0, metavar="N",
+                    help="also compute the first case on an N-point load grid (0: skip)")
     args = ap.parse_args()
-    slips = np.array([-0.08, -0.05, -0.03, -0.02, -0.01, -0.005, -0.003, -0.002, -0.001, -0.0005,
-                      0.0005, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.04])
-    cases = {
-        "default data": {},
-        "no tyre or footprint spread": {"nuisances": False},
-        "ideal gauge (0.5 ue noise only)": {"noise_ue": 0.5, "gain_pct": 0, "offset_ue": 0, "drift_ue": 0,
-                                            "jitter_deg": 0, "nuisances": False},
-    }
-    table = {name: [wear_bound(s, noise_ue=kw.pop("noise_ue", args.noise_ue), **kw) for s in slips]
-             for name, kw in ((k, dict(v)) for k, v in cases.items())}
+    params = PAPER_EXACT if args.tire == "paper_exact" else PAPER_205_55R16
+    slips = np.array(SLIPS)
+    table = {}
+    for name, kw in CASES.items():
+        kw = dict(kw)
+        noise = kw.pop("noise_ue", args.noise_ue)
+        table[name] = [wear_bound(s, noise_ue=noise, params=params, **kw) for s in slips]
+    result = {"tire": args.tire, "slip_ratio": slips.tolist(),
+              "wear_std_mm": {k: [r[0] for r in v] for k, v in table.items()},
+              "load_std_N": {k: [r[1] for r in v] for k, v in table.items()}}
+    if args.grid_check:
+        fine = [wear_bound(s, noise_ue=args.noise_ue, params=params, load_grid=args.grid_check)[0] for s in slips]
+        coarse = np.array(result["wear_std_mm"]["default data"])
+        result["grid_check"] = {"load_grid": [2048, args.grid_check], "wear_std_mm_fine": fine,
+                                "max_rel_diff": float(np.max(np.abs(coarse - fine) / np.array(fine)))}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, rows in table.items():
         ax.semilogy(slips, [r[0] for r in rows], "o-", label=name)
     ax.axhline(0.3, color="k", ls="--", lw=0.8, label="0.3 mm")
-    ax.set_xlabel("slip ratio [-] (> 0 driving)")
+    ax.set_xlabel("slip ratio [-] (> 0 driving, 0 free rolling)")
     ax.set_ylabel("lowest wear std from one trace [mm]")
-    ax.set_title("Cramér-Rao bound of the wear, 4.5 kN, 240 kPa, 70 km/h")
+    ax.set_title(f"Cramér-Rao bound of the wear, 4.5 kN, 240 kPa, 70 km/h ({args.tire})")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "wear_information.png", dpi=120)
-    result = {"slip_ratio": slips.tolist(),
-              "wear_std_mm": {k: [r[0] for r in v] for k, v in table.items()},
-              "load_std_N": {k: [r[1] for r in v] for k, v in table.items()}}
     (out / "wear_information.json").write_text(json.dumps(result, indent=2))
     print(f"{'slip ratio':>10} " + " ".join(f"{k[:24]:>26}" for k in table))
     for i, s in enumerate(slips):
         print(f"{s:10.4f} " + " ".join(f"{table[k][i][0]:23.3f} mm" for k in table))
+    if args.grid_check:
+        g = result["grid_check"]
+        print(f"\nload grid 2048 vs {args.grid_check}: largest relative change of the bound {g['max_rel_diff']:.3f}")
     print(f"\nfigure and table in {out}")
 
 

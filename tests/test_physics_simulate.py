@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from physics import OperatingCondition, TireParameters, simulate, simulate_batch
+from physics import PAPER_EXACT, OperatingCondition, TireParameters, simulate, simulate_batch
 
 V40 = 40 / 3.6
 P210 = 2.1e5
@@ -87,32 +87,64 @@ def test_prescribed_contact_half_length_is_used():
     assert not np.allclose(r.strain[0], r.strain[1])
 
 
-def test_wear_has_no_effect_without_longitudinal_stress_but_does_with_slip():
-    """Wear acts through the bristle moment q_beta = l tau (Eq. 57): zero slip -> no effect."""
-    p = TireParameters()
-    a = simulate_batch(p, 3800.0, P210, V40, 0.0, np.array([0.0, 0.006]), contact_half_length_m=0.06)
+def test_paper_brush_wear_has_no_effect_without_longitudinal_stress_but_does_with_slip():
+    """The paper's brush: wear acts through q_beta = l tau (Eq. 57) alone, so at zero slip with a
+    prescribed contact it changes the trace only through Omega = V / R0 (about 1 microstrain)."""
+    a = simulate_batch(PAPER_EXACT, 3800.0, P210, V40, 0.0, np.array([0.0, 0.006]), contact_half_length_m=0.06)
     assert_allclose(a.strain[0], a.strain[1], atol=1e-3 * np.abs(a.strain).max())
-    b = simulate_batch(p, 3800.0, P210, V40, 0.02, np.array([0.0, 0.006]), contact_half_length_m=0.06)
+    b = simulate_batch(PAPER_EXACT, 3800.0, P210, V40, 0.02, np.array([0.0, 0.006]), contact_half_length_m=0.06)
     assert np.abs(b.strain[0] - b.strain[1]).max() > 0.01 * np.abs(b.strain).max()
 
 
-def test_wear_trend_under_driving_matches_paper():
-    """Sec. 5 (Fig. 13): tensile and both compressive peaks shrink as the tread wears
-    (driving at kappa = 0.02; docs/physics.md lists where the trend reverses)."""
-    r = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.02, np.arange(7) * 1e-3)
+def test_kinematic_shear_makes_wear_visible_at_free_rolling():
+    """The bristle lever l enters the tip speed (docs/physics.md, Sec. 6): with the contact length
+    prescribed, 6 mm of wear changes the free-rolling trace by tens of microstrain, not 1."""
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.0, np.array([0.0, 0.006]), contact_half_length_m=0.06)
+    assert np.abs(r.strain[0] - r.strain[1]).max() > 30e-6
+    assert np.all(np.abs(r.Fx_N) < 1e-6 * 3800.0)
+
+
+def test_paper_brush_wear_trend_under_driving_matches_paper():
+    """Sec. 5 (Fig. 13) with the paper's model: tensile and both compressive peaks shrink as the
+    tread wears (driving at kappa = 0.02)."""
+    r = simulate_batch(PAPER_EXACT, 3800.0, P210, V40, 0.02, np.arange(7) * 1e-3)
     pk = np.array([peaks(r.phi, e) for e in r.strain])
     assert np.all(np.diff(pk[:, 0]) < 0)  # tensile peak decreases
     assert np.all(np.diff(np.abs(pk[:, 1])) < 0)  # leading compressive magnitude decreases
     assert np.all(np.diff(np.abs(pk[:, 2])) < 0)  # trailing compressive magnitude decreases
 
 
-def test_longitudinal_force_sign_and_slip_stiffness():
-    r = simulate_batch(TireParameters(), 3800.0, P210, V40, np.array([-0.002, 0.002, 0.5]), 0.0)
+def test_wear_trend_under_driving_default_model():
+    """Sec. 5 (Fig. 13) with the default model at kappa = 0.02: the tensile and the trailing
+    compressive peak shrink with wear and the trailing-minus-leading strain grows (Nishiyama);
+    the leading compressive peak stays within a few microstrain (docs/physics.md, Sec. 10)."""
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, 0.02, np.arange(7) * 1e-3)
+    pk = np.array([peaks(r.phi, e) for e in r.strain])
+    assert np.all(np.diff(pk[:, 0]) < 0)
+    assert np.all(np.diff(np.abs(pk[:, 2])) < 0)
+    assert np.all(np.diff(pk[:, 2] - pk[:, 1]) > 0)
+    assert np.ptp(pk[:, 1]) < 5e-6
+
+
+def test_paper_brush_longitudinal_force_sign_and_slip_stiffness():
+    r = simulate_batch(PAPER_EXACT, 3800.0, P210, V40, np.array([-0.002, 0.002, 0.5]), 0.0)
     a = r.contact_half_length_m[1]
     assert r.Fx_N[0] < 0 < r.Fx_N[1]
     assert r.Fx_N[1] == pytest.approx(2 * TireParameters().k_x * a**2 * 0.002, rel=2e-2)
     assert r.Fx_N[2] == pytest.approx(0.8 * 3800.0, rel=2e-2)
     assert r.sliding_fraction[2] > 0.95
+    assert_allclose(r.rolling_radius_m, TireParameters().outer_radius_new)  # Omega = V / R0
+
+
+def test_kinematic_longitudinal_force_sign_slip_stiffness_and_full_sliding():
+    """Slip relative to R_e: F_x = 0 at free rolling, the sign of kappa, a slip stiffness per
+    unit load C / F_z of a passenger tyre (15-25; docs/physics.md, Sec. 6.5) and full sliding."""
+    r = simulate_batch(TireParameters(), 3800.0, P210, V40, np.array([-1e-4, 0.0, 1e-4, 0.5]), 0.0)
+    assert r.Fx_N[0] < 0 < r.Fx_N[2] and abs(r.Fx_N[1]) < 1e-6 * 3800.0
+    stiffness_per_load = (r.Fx_N[2] - r.Fx_N[0]) / 2e-4 / 3800.0
+    assert 15 < stiffness_per_load < 25
+    assert r.Fx_N[3] == pytest.approx(0.8 * 3800.0, rel=2e-2)
+    assert r.sliding_fraction[3] > 0.95
 
 
 def test_batch_equals_single_and_per_trace_parameters_broadcast():
@@ -164,6 +196,8 @@ def test_modes_converge_for_paper_case():
         (dict(bogus=1.0), "bogus"),
         (dict(contact_half_length_m=0.5), "contact_half_length_m"),
         (dict(load_N=60000.0), "load_N"),
+        (dict(unitire_n=0.8), "unitire_n"),
+        (dict(footprint_centre_ratio=3.0), "footprint_centre_ratio"),
     ],
 )
 def test_simulate_batch_rejects_bad_input(kwargs, match):
@@ -180,6 +214,9 @@ def test_simulate_batch_rejects_bad_input(kwargs, match):
         ("zeta", -0.1, "zeta"), ("mu_d", 1.5, "mu_d"), ("n_modes", 1, "n_modes"),
         ("n_modes", 60.0, "n_modes"), ("unitire_lambda", -1.0, "unitire_lambda"),
         ("unitire_skew", 0.28, "unitire_skew"), ("y", 0.05, "y"), ("h", 0.1, "h"),
+        ("footprint", "round", "footprint"), ("tread_shear", "viscous", "tread_shear"),
+        ("unitire_n", 0.7, "unitire_n"), ("unitire_skew", 0.21, "unitire_skew"),
+        ("footprint_centre_ratio", 0.2, "footprint_centre_ratio"),
     ],
 )
 def test_tire_parameters_validation(field, value, match):

@@ -9,39 +9,67 @@ import numpy as np
 import pytest
 
 from physics import TireParameters, simulate_batch
-from physics.studies import case_trends, trace_peaks, trend_direction
+from physics.studies import PAPER_TRENDS, case_trends, trace_peaks, trend_direction
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE_KEYS = {"load_N", "pressure_kPa", "speed_kmh", "wear_mm", "slip_ratio", "tensile_peak_ue",
              "leading_compressive_peak_ue", "trailing_compressive_peak_ue", "contact_length_mm",
-             "deflection_mm"}
+             "deflection_mm", "Fx_N", "rolling_radius_mm"}
+
+
+def run_script(out, *overrides, cwd):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"), f"out_dir={out}", *overrides],
+                          cwd=cwd, capture_output=True, text=True)
 
 
 def test_reproduce_paper_writes_figures_and_summary(tmp_path):
     out = tmp_path / "paper"
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"), f"out_dir={out}",
-                    "trend_slip_ratios=[-0.02,0.02]"], check=True, cwd=tmp_path, capture_output=True)
-    for name in ("fig11.png", "fig12.png", "fig13.png"):
-        assert (out / name).stat().st_size > 10_000
+    r = run_script(out, "trend_slip_ratios=[-0.02]", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in ("fig11", "fig12", "fig13"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+        assert (out / f"{name}_free_rolling.png").stat().st_size > 10_000
     summary = json.loads((out / "summary.json").read_text())
-    assert [len(summary[k]) for k in ("fig11", "fig12", "fig13")] == [5, 3, 7]
-    for case in summary["fig11"] + summary["fig12"] + summary["fig13"]:
-        assert CASE_KEYS <= set(case)
-        assert case["speed_kmh"] == 40.0
-        assert case["tensile_peak_ue"] > 0 > case["leading_compressive_peak_ue"]
-        assert case["trailing_compressive_peak_ue"] < 0
-        assert 100 < case["contact_length_mm"] < 170 and 8 < case["deflection_mm"] < 22
-    assert [c["load_N"] for c in summary["fig11"]] == [3000, 3400, 3800, 4200, 4600]
-    assert [c["pressure_kPa"] for c in summary["fig12"]] == [190, 210, 230]
-    assert [c["wear_mm"] for c in summary["fig13"]] == [0, 1, 2, 3, 4, 5, 6]
-    # The compressive peaks grow with load at every slip sign (Sec. 4.2, both holds).
-    assert summary["trends"]["fig11"]["leading_compressive"]["holds_at_slip_ratio"] == [-0.02, 0.02]
+    for where, slip in ((summary, 0.02), (summary["free_rolling"], 0.0)):
+        assert [len(where[k]) for k in ("fig11", "fig12", "fig13")] == [5, 3, 7]
+        for case in where["fig11"] + where["fig12"] + where["fig13"]:
+            assert CASE_KEYS <= set(case)
+            assert case["speed_kmh"] == 40.0 and case["slip_ratio"] == slip
+            assert case["tensile_peak_ue"] > 0 > case["leading_compressive_peak_ue"]
+            assert case["trailing_compressive_peak_ue"] < 0
+            assert 100 < case["contact_length_mm"] < 170 and 8 < case["deflection_mm"] < 22
+            assert 302.3 < case["rolling_radius_mm"] < 316.1  # between the belt and the outer radius
+            assert (case["Fx_N"] > 500) if slip > 0 else (abs(case["Fx_N"]) < 1e-3)
+        assert [c["load_N"] for c in where["fig11"]] == [3000, 3400, 3800, 4200, 4600]
+        assert [c["pressure_kPa"] for c in where["fig12"]] == [190, 210, 230]
+        assert [c["wear_mm"] for c in where["fig13"]] == [0, 1, 2, 3, 4, 5, 6]
+    trends = summary["trends"]
+    assert set(trends) == set(PAPER_TRENDS)
+    for name, features in PAPER_TRENDS.items():
+        for feature, stated in features.items():
+            t = trends[name][feature]
+            assert t["paper"] == stated and set(t["model"]) == {"-0.02", "+0", "+0.02"}
+    # Sec. 4.2: the compressive peaks grow with load and fall with pressure at every slip sign.
+    assert trends["fig11"]["leading_compressive"]["holds_at_slip_ratio"] == [-0.02, 0.0, 0.02]
+    assert trends["fig12"]["trailing_compressive"]["holds_at_slip_ratio"] == [-0.02, 0.0, 0.02]
+    # With the load-dependent footprint the tensile peak falls with load and rises with pressure
+    # at the driving condition (docs/physics.md, Sec. 10).
+    assert 0.02 in trends["fig11"]["tensile"]["holds_at_slip_ratio"]
+    assert 0.02 in trends["fig12"]["tensile"]["holds_at_slip_ratio"]
+
+
+def test_reproduce_paper_selects_the_paper_exact_tyre(tmp_path):
+    r = run_script(tmp_path / "exact", "tire=paper_exact", "trend_slip_ratios=[]", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "exact" / "summary.json").read_text())
+    # The paper's brush: Omega = V / R0 and no free-rolling shear.
+    assert [c["rolling_radius_mm"] for c in summary["fig11"]] == pytest.approx([316.06] * 5)
+    assert summary["trends"]["fig11"]["tensile"]["holds_at_slip_ratio"] == []
 
 
 def test_reproduce_paper_rejects_bad_tyre_override(tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"), f"out_dir={tmp_path}",
-                        "+tire.zeta=-1"], cwd=tmp_path, capture_output=True, text=True)
-    assert r.returncode != 0 and "zeta" in r.stderr
+    r = run_script(tmp_path, "tire.zeta=-1", cwd=tmp_path)
+    assert r.returncode != 0 and "tire.zeta" in r.stderr
     assert not (tmp_path / "summary.json").exists()
 
 
@@ -58,6 +86,15 @@ def test_trend_direction():
     assert trend_direction([1, 2, 3]) == "increases"
     assert trend_direction([3, 2, 1]) == "decreases"
     assert trend_direction([1, 3, 2]) == "mixed"
+
+
+def test_trailing_minus_leading_is_the_signed_strain_difference():
+    """Sec. 5: the trailing compressive strain shrinks with wear more than the leading one, so
+    eps_trail - eps_lead (both negative) grows."""
+    cases = [{"tensile_peak_ue": 1.0, "leading_compressive_peak_ue": -2000.0, "trailing_compressive_peak_ue": tr}
+             for tr in (-1800.0, -1790.0, -1780.0)]
+    assert case_trends(cases)["trailing_minus_leading"] == "increases"
+    assert case_trends(cases)["trailing_compressive"] == "decreases"
 
 
 def test_compressive_peaks_grow_with_load():

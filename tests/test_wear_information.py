@@ -1,9 +1,12 @@
-"""scripts/wear_information.py: the per-trace wear information follows the longitudinal stress."""
+"""scripts/wear_information.py: the per-trace wear information and its grid convergence."""
 
 import importlib.util
+import json
 import subprocess
 import sys
 from pathlib import Path
+
+from physics import PAPER_EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("wear_information", ROOT / "scripts" / "wear_information.py")
@@ -11,12 +14,30 @@ wi = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(wi)
 
 
-def test_wear_is_unreadable_near_free_rolling_and_readable_under_slip():
-    near_zero, _ = wi.wear_bound(0.0005)
-    driving, _ = wi.wear_bound(0.03)
+def test_paper_brush_cannot_read_wear_near_free_rolling():
+    """Slip-only brush: wear acts through l * tau alone, which vanishes at free rolling."""
+    near_zero, _ = wi.wear_bound(0.0005, params=PAPER_EXACT, load_grid=8192)
+    driving, _ = wi.wear_bound(0.03, params=PAPER_EXACT, load_grid=8192)
+    assert near_zero > 5 * driving and near_zero > 0.5
+
+
+def test_kinematic_shear_makes_free_rolling_traces_readable():
+    """The bristle lever shapes the free-rolling shear: the bound at free rolling is a fraction
+    of the paper brush's, and of the order of the one under slip."""
+    free, _ = wi.wear_bound(0.0)
+    paper_free, _ = wi.wear_bound(0.0005, params=PAPER_EXACT, load_grid=8192)
     braking, _ = wi.wear_bound(-0.05)
-    assert near_zero > 5 * driving and near_zero > 5 * braking
-    assert near_zero > 0.5  # mm: a free-rolling trace says little about the tread
+    assert free < 0.4 and free < paper_free / 3
+    assert braking < free
+
+
+def test_bound_is_grid_converged_across_the_stick_slip_transition():
+    """At kappa = -0.05 the finite differences cross the adhesion/sliding transition; the
+    kinematic brush puts it between grid points, so a 16x finer load grid changes the bound by a
+    few percent (the paper's brush: 0.14 mm vs 0.08 mm)."""
+    coarse, _ = wi.wear_bound(-0.05)
+    fine, _ = wi.wear_bound(-0.05, load_grid=32768)
+    assert abs(coarse - fine) < 0.05 * fine
 
 
 def test_nuisances_and_noise_cost_information():
@@ -27,7 +48,9 @@ def test_nuisances_and_noise_cost_information():
 
 
 def test_script_writes_figure_and_table(tmp_path):
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "wear_information.py"), "--out", str(tmp_path)],
-                   check=True, capture_output=True)
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "wear_information.py"), "--out", str(tmp_path),
+                    "--grid-check", "8192"], check=True, capture_output=True)
     assert (tmp_path / "wear_information.png").stat().st_size > 10_000
-    assert "default data" in (tmp_path / "wear_information.json").read_text()
+    table = json.loads((tmp_path / "wear_information.json").read_text())
+    assert "default data" in table["wear_std_mm"] and 0.0 in table["slip_ratio"]
+    assert table["grid_check"]["max_rel_diff"] < 0.1

@@ -1,5 +1,9 @@
-# The paper's 205/55R16 tyre: Table 1 of Wang et al. (Sensors 2025, 25, 2490) plus the documented
-# defaults of physics.TireParameters for what the paper does not give. SI units, named in the keys.
+# The paper's 205/55R16 tyre: Table 1 of Wang et al. (Sensors 2025, 25, 2490,
+# doi:10.3390/s25082490) plus the documented defaults of physics.TireParameters for what the paper
+# does not give (docs/physics.md, Sec. 9). SI units, named in the keys.
+# Model variant: the physics.TireParameters defaults, footprint: load_dependent (Unitire n and
+# lambda follow the load, pressure and contact length) and tread_shear: kinematic (bristles sheared
+# by the belt's kinematics, solved with the ring). conf/tire/paper_exact.yaml is the paper's model.
 name: paper_205_55r16
 R_m: 0.3023            # ring neutral-line radius
 h_m: 0.006             # ring (belt) thickness
@@ -14,6 +18,8 @@ zeta: 0.04             # modal damping ratio [-] (sampling.zeta overrides it per
 k_x_N_m2: 9.0e6        # tread longitudinal stiffness per unit length per unit slip
 mu_s: 1.0              # static friction [-] (sampling.mu_s overrides it per trace)
 mu_d: 0.8              # sliding friction [-]
+# Unitire factors [-]. With the load-dependent footprint unitire_n is the flattest uniformity the
+# footprint reaches before it turns concave (>= 1) and unitire_lambda an offset on the law's lambda.
 unitire_n: 2.0         # Unitire uniformity factor [-]
 unitire_lambda: 0.0    # Unitire concave-convex factor [-]
 unitire_skew: 0.05     # Unitire skew Delta/a [-]
