@@ -1,7 +1,7 @@
 """Independent reference solver: periodic finite differences of the steady ring ODE.
 
 It does not use the modal sum. The undamped steady equation in the fixed frame
-(EQUATIONS.md Sec. 8, from Eq. 45 with the inextensibility w = -v') is
+(docs/physics.md, Sec. 3; from Eq. 45 with the inextensibility w = -v') is
 
     -(E I / R^4)(V^(6) + 2 V^(4) + V'') + (p0 b / R)(V^(4) + V'') + k_v V - k_w V''
         = q_v + q_w' + (q_beta + q_beta'') / R,

@@ -1,7 +1,7 @@
 """Steady rolling response of the flexible ring by modal superposition (Eqs. 45-59).
 
 The ring rotates at Omega under loads that are fixed in space (the contact). In the fixed
-frame each mode n obeys D_n C_n = F_n (EQUATIONS.md Sec. 4) with
+frame each mode n obeys D_n C_n = F_n (docs/physics.md, Sec. 3) with
 
     D_n = k_n - m_n (n Omega)^2 + g_n (n Omega) + i (n Omega) c_n = K_n + i n Omega c_n,
 
@@ -80,7 +80,7 @@ def modal_stiffness(p, pressure_Pa, omega_rad_s, n):
     Returns
     -------
     K : ndarray (..., N)
-        Speed-independent stiffness [N/m^2] (EQUATIONS.md Sec. 4):
+        Speed-independent stiffness [N/m^2] (docs/physics.md, Sec. 3):
         E I n^2 (n^2 - 1)^2 / R^4 + (p0 b / R) n^2 (n^2 - 1) + k_v + k_w n^2.
     c : ndarray (..., N)
         Modal damping 2 zeta sqrt(m_n k_n) [N s/m^2] with the rotating-frame m_n and k_n of
@@ -151,7 +151,7 @@ def dynamic_stiffness_of_speed(p, pressure_Pa, n):
 
 
 def _dynamic_stiffness(p, pressure_Pa, omega_rad_s, n):
-    """D_n = K_n + i n Omega c_n (EQUATIONS.md Sec. 4; the paper's A_n1, gamma_n of Eq. 54)."""
+    """D_n = K_n + i n Omega c_n (docs/physics.md, Sec. 3; the paper's A_n1, gamma_n of Eq. 54)."""
     K, c = modal_stiffness(p, pressure_Pa, omega_rad_s, n)
     return K + 1j * (n * omega_rad_s) * c
 

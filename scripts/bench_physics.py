@@ -1,10 +1,12 @@
 """Throughput of physics.simulate_batch against a per-trace loop written the obvious way.
 
-    python scripts/bench_physics.py [--sizes 1 100 1000 10000 50000] [--loop-traces 20]
+    python scripts/bench_physics.py [--sizes 1 100 1000 10000 20000 50000] [--loop-traces 20]
 
-Both include the contact-length solve; 1024 output angles, 60 modes. The loop evaluates the
-same model trace by trace and mode by mode (trapezoid integrals of Eq. 56's alpha_n terms,
-Eq. 59's sum), and its traces are compared with the vectorised ones.
+All include the contact-length solve; 1024 output angles, 60 modes. simulate_batch is timed
+for the default model (load-dependent footprint, kinematic tread shear solved with the ring)
+and for the paper's model (``physics.PAPER_EXACT``: fixed footprint, slip-only brush). The loop
+evaluates the paper's model trace by trace and mode by mode (trapezoid integrals of Eq. 56's
+alpha_n terms, Eq. 59's sum), and its traces are compared with the vectorised ones.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import time
 
 import numpy as np
 
-from physics import TireParameters, simulate_batch
+from physics import PAPER_EXACT, TireParameters, simulate_batch
 from physics.contact import brush_stress, project_on_ring, unitire_shape
 
 
@@ -76,26 +78,29 @@ def loop_trace(p: TireParameters, Fz, P, V, kappa, wear, n_angles=1024, G=2048):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 100, 1000, 10000, 50000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 100, 1000, 10000, 20000, 50000])
     ap.add_argument("--loop-traces", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     p = TireParameters()
-    simulate_batch(p, **random_conditions(64, seed=99))  # warm caches
+    for q in (p, PAPER_EXACT):
+        simulate_batch(q, **random_conditions(2048, seed=99))  # warm caches
 
     print("simulate_batch (1024 angles, 60 modes, contact solve included)")
-    print(f"{'batch':>8} {'best [s]':>10} {'traces/s':>12}")
+    print(f"{'batch':>8} {'default [s]':>12} {'traces/s':>10} {'paper [s]':>10} {'traces/s':>10}")
     best_rate = 0.0
     for n in args.sizes:
         cond = random_conditions(n)
-        times = []
-        for _ in range(args.repeats):
-            t = time.perf_counter()
-            simulate_batch(p, **cond)
-            times.append(time.perf_counter() - t)
-        rate = n / min(times)
-        best_rate = max(best_rate, rate)
-        print(f"{n:8d} {min(times):10.4f} {rate:12.0f}")
+        best = []
+        for q in (p, PAPER_EXACT):
+            times = []
+            for _ in range(args.repeats):
+                t = time.perf_counter()
+                simulate_batch(q, **cond)
+                times.append(time.perf_counter() - t)
+            best.append(min(times))
+        best_rate = max(best_rate, n / best[1])
+        print(f"{n:8d} {best[0]:12.4f} {n / best[0]:10.0f} {best[1]:10.4f} {n / best[1]:10.0f}")
 
     cond = random_conditions(args.loop_traces, seed=1)
     t = time.perf_counter()
@@ -103,11 +108,11 @@ def main() -> None:
     loop = np.array([loop_trace(p, *(cond[k][i] for k in keys))
                      for i in range(args.loop_traces)])
     loop_rate = args.loop_traces / (time.perf_counter() - t)
-    vec = simulate_batch(p, **cond).strain
+    vec = simulate_batch(PAPER_EXACT, **cond).strain
     diff = np.abs(loop - vec).max() / np.abs(vec).max()
     print(f"\nper-trace loop: {loop_rate:.1f} traces/s ({args.loop_traces} traces); "
           f"max |loop - batch| / max|strain| = {diff:.1e}")
-    print(f"speed-up of simulate_batch over the loop: {best_rate / loop_rate:.0f}x")
+    print(f"speed-up of simulate_batch (paper's model) over the loop: {best_rate / loop_rate:.0f}x")
 
 
 if __name__ == "__main__":
