@@ -31,7 +31,7 @@ _D_REFRESH = 1e-3
 _MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (see _solve_stage)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=64)
 def shear_projection(key, n_modes):
     """(G, 4(N+1)) real matrix taking tau on the grid to the modal forces of its ring loads.
 
@@ -55,7 +55,7 @@ def shear_projection(key, n_modes):
     return M
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=64)
 def _vertical_projection(key, n_modes):
     """(G, 2(N+1)) real matrix taking q_z to the modal forces of its ring loads (Re, Im).
 
@@ -79,7 +79,7 @@ def vertical_forces(q_z, key, n_modes):
     return pr[:, :n_modes + 1] + 1j * pr[:, n_modes + 1:]
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=64)
 def _path_synthesis(key, n_modes):
     """(2(N+1), G) rows (1 - n^2) cos(n phi_j) and (1 - n^2) sin(n phi_j) of R^2 K (Sec. 6.2)."""
     start, h, count = key
@@ -91,41 +91,51 @@ def _path_synthesis(key, n_modes):
     return out
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=64)
+def _transform(key, n_modes):
+    """(G, 2(N+3)) float64 plain transform T_m = sum_j tau_j e^{-i m phi_j}, m = -1..N+1 (Re, Im)."""
+    start, h, count = key
+    phi = start + h * np.arange(count)
+    m = np.arange(-1, n_modes + 2)
+    T = np.concatenate([np.cos(np.outer(phi, m)), -np.sin(np.outer(phi, m))], axis=1)
+    T.setflags(write=False)
+    return T
+
+
+@lru_cache(maxsize=64)
 def _single(key, n_modes):
     """float32 matrices for the products inside the fixed point: the plain transform and W.
 
-    T_m = sum_j tau_j e^{-i m phi_j}, m = 0..N+1 (columns Re, Im), from which the forces of
+    T_m = sum_j tau_j e^{-i m phi_j}, m = -1..N+1 (columns Re, Im), from which the forces of
     ``shear_projection`` follow by cos(phi) e^{-i n phi} = (e^{-i(n-1)phi} + e^{-i(n+1)phi}) / 2
     and its sine analogue (half the columns of the direct projection; :func:`_forces_from_T`).
     """
-    start, h, count = key
-    phi = start + h * np.arange(count)
-    m = np.arange(n_modes + 2)
-    T = np.concatenate([np.cos(np.outer(phi, m)), -np.sin(np.outer(phi, m))], axis=1).astype(np.float32)
+    T = _transform(key, n_modes).astype(np.float32)
     W = _path_synthesis(key, n_modes).astype(np.float32)
     T.setflags(write=False)
     W.setflags(write=False)
     return T, W
 
 
+def _lo_hi_weights(lam, h, N1):
+    """Weights of T_{n-1} and T_{n+1} in F_n, (B, N+1) each (see :func:`_forces_from_T`)."""
+    n = np.arange(N1)
+    w = lam * (1.0 - n**2)
+    scale = np.full(N1, -h / (2 * np.pi))
+    scale[0] *= 0.5
+    return scale * ((1.0 + n) + w), scale * ((1.0 - n) + w)
+
+
 def _forces_from_T(pr, lam, h, N1):
     """Modal forces (Fr, Fi) (B, N+1) of the stress with plain transform pr = [Re T, Im T].
 
     F_n = -(h / 2pi) [(1 + n) T_{n-1} + (1 - n) T_{n+1} + lam (1 - n^2) (T_{n-1} + T_{n+1})],
-    T_{-1} = conj(T_1), halved for n = 0 (Eq. 50 with the loads of Eq. 57).
+    halved for n = 0 (Eq. 50 with the loads of Eq. 57); pr holds m = -1..N+1.
     """
-    M2 = N1 + 1
-    Tr, Ti = pr[:, :M2], pr[:, M2:]
-    n = np.arange(N1)
-    lo_r = np.concatenate([Tr[:, 1:2], Tr[:, :N1 - 1]], axis=1)  # T_{n-1}, with T_{-1} = conj(T_1)
-    lo_i = np.concatenate([-Ti[:, 1:2], Ti[:, :N1 - 1]], axis=1)
-    hi_r, hi_i = Tr[:, 1:], Ti[:, 1:]  # T_{n+1}
-    w = lam * (1.0 - n**2)
-    c_lo, c_hi = (1.0 + n) + w, (1.0 - n) + w
-    scale = np.full(N1, -h / (2 * np.pi))
-    scale[0] *= 0.5
-    return scale * (c_lo * lo_r + c_hi * hi_r), scale * (c_lo * lo_i + c_hi * hi_i)
+    M = N1 + 2
+    c_lo, c_hi = _lo_hi_weights(lam, h, N1)
+    return (c_lo * pr[:, :N1] + c_hi * pr[:, 2:N1 + 2],
+            c_lo * pr[:, M:M + N1] + c_hi * pr[:, M + 2:M + N1 + 2])
 
 
 def _shear_forces(tau, M, l_over_R, N1):
@@ -172,7 +182,7 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
 
     x = -R * phi
     inside = np.abs(x) <= a
-    M, W = shear_projection(key, nm), _path_synthesis(key, nm)
+    W = _path_synthesis(key, nm)
     M32, W32 = _single(key, nm)
     arg_le = col(-a / R) * n
     D_of = dynamic_stiffness_of_speed(p, c["pressure_Pa"], n)
@@ -188,13 +198,12 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
         w_le=np.concatenate([np.cos(arg_le), np.sin(arg_le)], axis=1) * np.concatenate([1.0 - n**2] * 2),
         tol=col(SHEAR_TOL * c["load_N"] / (2 * a * k_x)),  # on the deflection: tau = k_x e
         F_vert=F_vert, mu=1.0 / col(R0), mu_D=np.full((B, 1), np.nan),
-        first_step=np.ones((B, 1), bool), slide=np.zeros((B, G), np.float32),
+        first_step=np.ones((B, 1), bool), slide=np.zeros((B, G), np.float32), D=None,
         bristles=BristleField(inside, bs, bd),
     )
     prob.D_of = D_of  # per-trace parameters of D go with the rows, see _Rows.take
     prob.mu_s_used = mu_s.copy()
-    prob.bd64 = np.where(inside, (mu_d / k_x) * q_z, 0.0)
-    prob.q_over_kx = np.where(inside, q_z / k_x, 0.0)
+    prob.w_le32 = prob.w_le.astype(np.float32)
     ctx = _Context(M32, W, W32, N1, x, key[1])
     e, it_free = _solve_stage(lambda r, x_: ctx.free_rolling(r, x_), prob, np.zeros((B, G), np.float32),
                               "free rolling", mu_d)
@@ -204,10 +213,11 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     D = D_of(omega)
     it_slip = 0
     if np.any(kappa != 0):
-        ctx.stage(prob, D, prob.mu_slip)
+        ctx.stage(prob, D, prob.mu_slip, prob.mu_slip)
         e, it_slip = _solve_stage(lambda r, x_: ctx.slipping(r, x_), prob, e, "slipping", mu_d)
     tau = prob.k_x * e.astype(float)
-    C = (F_vert + _shear_forces(tau, M, prob.lam, N1)) / D
+    Fr, Fi = _forces_from_T(tau @ _transform(key, nm), prob.lam, key[1], N1)
+    C = (F_vert + Fr + 1j * Fi) / D
     return {"C": C, "tau": tau, "slide": prob.slide.astype(float), "rolling_radius": 1.0 / mu, "omega": omega,
             "iterations": (it_free, it_slip), "mu_s_used": prob.mu_s_used}
 
@@ -234,7 +244,7 @@ def _solve_stage(step, prob, x, what, mu_d):
         rows = np.flatnonzero(failed)
         sub = prob.take(rows)
         mu_s_new = mu_d[rows] + f * (sub.mu_s_used - mu_d[rows])
-        bs = (mu_s_new * sub.q_over_kx).astype(np.float32)
+        bs = (sub.bristles.bs * (mu_s_new / sub.mu_s_used)).astype(np.float32)  # bs is mu_s q_z / k_x
         sub.bristles = BristleField(sub.bristles.inside, bs, sub.bristles.bd)
         sub.first_step[:] = False
         sub_out, sub_it, sub_failed = _anderson(step, sub, x[rows], what)
@@ -264,6 +274,10 @@ class _Rows:
                 out.D_of = v.take(rows)
             elif isinstance(v, BristleField):
                 out.__dict__[k] = v.take(rows)
+            elif isinstance(v, list):
+                out.__dict__[k] = [x[rows] for x in v]
+            elif v is None:
+                out.__dict__[k] = None
             else:
                 out.__dict__[k] = v[rows]
         return out
@@ -286,36 +300,55 @@ class _Context:
     def __init__(self, M32, W, W32, N1, x, h):
         self.M32, self.W, self.W32, self.N1, self.x, self.h = M32, W, W32, N1, x, h
 
-    def stage(self, r, D, mu_ref):
-        """Fix the ring's dynamic stiffness D (B, N+1) and the reference mu of the iterate."""
-        Cv = r.F_vert / D
-        cs = np.concatenate([Cv.real, -Cv.imag], axis=1)
-        P_vert = cs @ self.W
-        P_vert -= np.sum(cs * r.w_le, axis=1, keepdims=True)
-        P_vert *= r.z_t
-        xi = r.a - self.x
-        P_vert += r.R0 * xi
-        r.Pv32 = P_vert.astype(np.float32)
-        r.Q32 = (mu_ref * P_vert - xi).astype(np.float32)  # e_adh of the vertical load alone
-        r.mu_ref = mu_ref
-        inv = r.k_x / D  # C = k_x (Fr + i Fi) / D with F = pr0 + lam pr2 + i (pr1 + lam pr3)
-        r.a1, r.a2 = inv.real, inv.imag
+    def stage(self, r, D, mu_ref, scale):
+        """Fix the ring's dynamic stiffness D (B, N+1) and the reference mu of the iterate.
 
-    def shear_path(self, r, e, scale):
+        Sets the vertical load's tip path P_vert and e_adh = mu_ref P_vert - xi (float32) and the
+        float32 weights that take the plain transform of e to scale * z_t [Re C, -Im C] of the
+        ring's shear response: C = k_x F / D, F_n = c_lo T_{n-1} + c_hi T_{n+1}
+        (:func:`_forces_from_T`). The first call forms P_vert and the cancelling difference
+        mu_ref P_vert - xi in float64; later calls (D changes by a damping term only, mu_ref by a
+        small fraction) add the change of both in float32, which is of their own small size.
+        """
+        if getattr(r, "D", None) is None:
+            Cv = r.F_vert / D
+            cs = np.concatenate([Cv.real, -Cv.imag], axis=1)
+            P_vert = r.z_t * (cs @ self.W - np.sum(cs * r.w_le, axis=1, keepdims=True)) + r.R0 * (r.a - self.x)
+            r.Pv32 = P_vert.astype(np.float32)
+            r.Q32 = (mu_ref * P_vert - (r.a - self.x)).astype(np.float32)  # e_adh of the vertical load alone
+        else:
+            dC = r.F_vert * (1.0 / D - 1.0 / r.D)
+            cs = np.concatenate([dC.real, -dC.imag], axis=1) * r.z_t
+            dP = cs.astype(np.float32) @ self.W32
+            dP -= np.sum(cs * r.w_le, axis=1, keepdims=True).astype(np.float32)
+            r.Q32 += (mu_ref - r.mu_ref).astype(np.float32) * r.Pv32  # Q' = Q + dmu P + mu' dP
+            r.Q32 += mu_ref.astype(np.float32) * dP
+            r.Pv32 += dP
+        r.D, r.mu_ref = D, mu_ref
+        inv = (r.k_x * scale * r.z_t) / D
+        c_lo, c_hi = _lo_hi_weights(r.lam, self.h, self.N1)
+        r.alpha = [(inv.real * c_lo).astype(np.float32), (inv.real * c_hi).astype(np.float32),
+                   (inv.imag * c_lo).astype(np.float32), (inv.imag * c_hi).astype(np.float32)]
+
+    def shear_path(self, r, e):
         """scale * z_t R^2 (K - K_le) of the ring under the stress k_x e (B, G), float32 [m^2]."""
-        Fr, Fi = _forces_from_T((e @ self.M32).astype(float), r.lam, self.h, self.N1)
-        cs = np.concatenate([r.a1 * Fr - r.a2 * Fi, -(r.a2 * Fr + r.a1 * Fi)], axis=1)
-        cs *= scale * r.z_t
-        S = cs.astype(np.float32) @ self.W32
-        S -= np.sum(cs * r.w_le, axis=1, keepdims=True).astype(np.float32)
+        N1, M = self.N1, self.N1 + 2
+        pr = e @ self.M32
+        lo_r, hi_r, lo_i, hi_i = pr[:, :N1], pr[:, 2:N1 + 2], pr[:, M:M + N1], pr[:, M + 2:M + N1 + 2]
+        a1c, a1d, a2c, a2d = r.alpha  # C = (a1 + i a2)(Fr + i Fi): Re C, -Im C
+        cs = np.empty((e.shape[0], 2 * N1), np.float32)
+        cs[:, :N1] = a1c * lo_r + a1d * hi_r - a2c * lo_i - a2d * hi_i
+        cs[:, N1:] = -(a2c * lo_r + a2d * hi_r + a1c * lo_i + a1d * hi_i)
+        S = cs @ self.W32
+        S -= np.einsum("ij,ij->i", cs, r.w_le32)[:, None]
         return S
 
     def free_rolling(self, r, e):
         """One step at kappa = 0: ring, one Newton step of mu towards F_x = 0, bristles."""
         if np.any(~(np.abs(r.mu - r.mu_D) <= _D_REFRESH * r.mu)):
-            self.stage(r, r.D_of(r.V * r.mu), r.mu)
+            self.stage(r, r.D_of(r.V * r.mu), r.mu, 1.0)
             r.mu_D = r.mu.copy()
-        S = self.shear_path(r, e, 1.0)
+        S = self.shear_path(r, e)
         P = S + r.Pv32
         if r.first_step.any():  # full-adhesion root, then Newton steps on the stick/slip pattern
             sum_P = np.sum(P * r.inside, axis=1, keepdims=True, dtype=float)
@@ -335,7 +368,7 @@ class _Context:
 
     def slipping(self, r, e):
         """One step at the trace's slip ratio, R_e fixed (``stage`` at mu_ref = mu_slip)."""
-        E = self.shear_path(r, e, r.mu_slip)
+        E = self.shear_path(r, e)
         E += r.Q32
         g, _, r.slide = r.bristles.deflection(E)
         return g, np.ones(e.shape[0], bool)
@@ -363,7 +396,7 @@ def _anderson(step, prob, x, what):
     for it in range(_MAX_ITER):
         g, row_ok = step(r, x)
         f = g - x
-        res = np.max(np.abs(f), axis=1).astype(float) / r.tol[:, 0]
+        res = np.maximum(f.max(axis=1), -f.min(axis=1)).astype(float) / r.tol[:, 0]
         done = row_ok & (res <= 1.0)
         new = done & ~finished
         if new.any():

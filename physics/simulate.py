@@ -261,7 +261,10 @@ def _simulate_block(p, c, nm, load_grid):
     # Uniform load grid spanning the largest contact; smaller contacts are zero beyond a.
     h = 2 * np.pi / load_grid
     half = int(np.ceil(np.max(a / p["R"]) / h)) + 1
-    half = -(-half // 16) * 16  # round up so that the cached Fourier basis is reused
+    # Round up so that cached bases are reused: coarsely for the slip-only brush (as before issue
+    # 9), finely for the coupled solve, whose blocks of similar contact length keep the grid short.
+    step = 16 if p["tread_shear"] == "slip_only" else 4
+    half = -(-half // step) * step
     key = (-half * h, h, 2 * half + 1)
     phi = key[0] + h * np.arange(key[2])  # ascending: leading edge first
     x = -p["R"] * phi  # the flattened inextensible ring: arc length = road length

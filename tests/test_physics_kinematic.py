@@ -77,7 +77,7 @@ def test_fast_projections_equal_the_generalised_forces():
     q_w, q_v, _ = project_on_ring(phi, q_z, 0.0, l)
     assert_allclose(vertical_forces(q_z, key, 60), _generalised_forces(key, q_w, q_v, 0.0, 0.3023, 60),
                     rtol=0, atol=1e-12 * np.abs(ref).max())
-    m = np.arange(62)
+    m = np.arange(-1, 62)
     T = np.concatenate([np.cos(np.outer(phi, m)), -np.sin(np.outer(phi, m))], axis=1)  # plain transform
     assert_allclose(_single(key, 60)[0], T, rtol=0, atol=1e-6)  # the float32 copy the fixed point uses
     Fr, Fi = _forces_from_T(tau @ T, l / 0.3023, h, 61)
