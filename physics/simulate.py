@@ -23,8 +23,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
+from .bases import vertical_forces
 from .contact import brush_stress, project_on_ring, unitire_shape
-from .coupled import solve_kinematic, vertical_forces
+from .coupled import solve_kinematic
 from .footprint import A_MAX_OVER_R0, shape_factors, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
 from .ring import _dynamic_stiffness, _fourier_basis, _generalised_forces

@@ -8,8 +8,8 @@ from numpy.testing import assert_allclose
 
 import physics.coupled as coupled
 from physics import TireParameters, footprint_shape, ring_response, simulate_batch
+from physics.bases import forces_from_transform, shear_projection, single_precision, vertical_forces
 from physics.contact import project_on_ring, unitire_shape
-from physics.coupled import _forces_from_T, _single, shear_projection, vertical_forces
 from physics.ring import _dynamic_stiffness, _generalised_forces, dynamic_stiffness_of_speed
 from physics.shear import BristleField
 
@@ -79,8 +79,8 @@ def test_fast_projections_equal_the_generalised_forces():
                     rtol=0, atol=1e-12 * np.abs(ref).max())
     m = np.arange(-1, 62)
     T = np.concatenate([np.cos(np.outer(phi, m)), -np.sin(np.outer(phi, m))], axis=1)  # plain transform
-    assert_allclose(_single(key, 60)[0], T, rtol=0, atol=1e-6)  # the float32 copy the fixed point uses
-    Fr, Fi = _forces_from_T(tau @ T, l / 0.3023, h, 61)
+    assert_allclose(single_precision(key, 60)[0], T, rtol=0, atol=1e-6)  # the float32 copy the fixed point uses
+    Fr, Fi = forces_from_transform(tau @ T, l / 0.3023, h, 61)
     F_shear = ref - vertical_forces(q_z, key, 60)
     assert_allclose(Fr + 1j * Fi, F_shear, rtol=0, atol=1e-12 * np.abs(F_shear).max())
     pr = tau @ shear_projection(key, 60)
