@@ -180,7 +180,8 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     speed_mps : array_like
         Forward speed [m/s], >= 0.
     slip_ratio : array_like
-        Slip ratio kappa [-], |kappa| < 1, > 0 driving, < 0 braking.
+        Slip ratio kappa = (Omega R_e - V) / V [-], |kappa| < 1, > 0 driving, < 0 braking;
+        with the kinematic tread shear R_e is the free-rolling radius, so 0 is free rolling.
     wear_m : array_like
         Tread wear [m], 0 <= wear < params.l.
     n_angles : int
@@ -197,12 +198,21 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     Returns
     -------
     SimulationResult
-        ``strain`` (n, n_angles) and per-trace diagnostics.
+        ``strain`` (n, n_angles) and per-trace diagnostics, among them ``rolling_radius_m``.
 
     Raises
     ------
     ValueError
         Naming the first invalid input, before any computation.
+
+    Examples
+    --------
+    >>> import physics
+    >>> r = physics.simulate_batch(physics.TireParameters(), 3800.0, 2.1e5, 40 / 3.6, [0.0, 0.02], 0.0)
+    >>> [round(float(f)) for f in r.Fx_N]                  # free rolling, driving [N]
+    [0, 1183]
+    >>> round(float(r.rolling_radius_m[0]) * 1e3, 1)      # R_e between R and R0 [mm]
+    310.2
     """
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, per_trace)
     if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
