@@ -96,7 +96,8 @@ class BristleField:
         j_c = np.minimum(j_s, G - 1)
         sigma = np.sign(E[ar, j_c])
         theta = self._crossing(E, np.zeros(B), j_c, has)
-        stops = (sigma[:, None] * dE) <= self.dbd
+        dE *= sigma[:, None]  # sigma dE: the tip's push in the sliding direction
+        stops = dE <= self.dbd
         stops &= inside
         stops &= idx > j_s[:, None]
         again = stops.any(axis=1)
@@ -104,7 +105,10 @@ class BristleField:
         sliding = idx >= j_s[:, None]
         sliding &= idx < j_r[:, None]
         slide = sliding.astype(E.dtype)
-        e += slide * sigma[:, None] * bd  # stick and slide points are disjoint; dedmu = 0 there
+        push = bd * sigma[:, None]
+        push *= slide
+        e += push  # stick and slide points are disjoint; dedmu = 0 there
+        sigma0 = sigma
         rows = np.flatnonzero(has)
         jr, sg, th = j_s[rows], sigma[rows], theta[rows]
         e[rows, jr] = sg * (th * bs[rows, jr] + (1 - th) * bd[rows, jr])
@@ -135,7 +139,8 @@ class BristleField:
             ea_s = E[rows, j_s] + c
             sigma = np.sign(ea_s)
             theta = self._crossing(E[rows], c, j_s, np.ones(rows.size, bool), rows)
-            stops = (idx > j_s[:, None]) & (idx <= lst[:, None]) & (sigma[:, None] * dE[rows] <= self.dbd[rows])
+            stops = (idx > j_s[:, None]) & (idx <= lst[:, None]) & (
+                (sigma * sigma0[rows])[:, None] * dE[rows] <= self.dbd[rows])  # dE holds sigma0 dE
             again = stops.any(axis=1)
             j_r = np.where(again, np.argmax(stops, axis=1), lst + 1)
             sliding = (idx >= j_s[:, None]) & (idx < j_r[:, None])
