@@ -15,9 +15,10 @@ kinematic tread shear the bristle lever l also shapes the free-rolling shear (do
 Sec. 6), so wear stays visible there.
 
 The finite differences cross the stick-to-slip transition of the brush; the kinematic brush
-places it between grid points (docs/physics.md, Sec. 6.3), so the bound does not depend on the
-load grid. ``--grid-check N`` recomputes the first case on an N-point load grid and reports the
-largest relative change (written to the JSON as ``grid_check``).
+places it between grid points (docs/physics.md, Sec. 6.3), so the bound converges with the load
+grid (the paper's brush does not: 0.14 mm at kappa = -0.05 on 2048 points, 0.08 mm on 65536).
+The derivatives use a 4096-point grid; ``--grid-check N`` recomputes the first case on an
+N-point load grid and reports the largest relative change (written to the JSON as ``grid_check``).
 Writes ``wear_information.png`` and ``wear_information.json`` to ``--out``.
 """
 
@@ -50,13 +51,16 @@ PRIORS = {
 #: tolerance (about 1e-9 strain) stays far below the strain changes they cause.
 STEPS = {"wear_m": 1e-4, "load_N": 5.0, "slip_ratio": 2e-4}
 NUISANCE_STEP_SD = 0.05
+#: Load grid of the finite differences [points per revolution]: twice the simulation default, so
+#: that the bound is within about 2 % of its fine-grid limit everywhere (``--grid-check``).
+LOAD_GRID = 4096
 SLIPS = [-0.08, -0.05, -0.03, -0.02, -0.01, -0.005, -0.003, -0.002, -0.001, -0.0005,
          0.0, 0.0005, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.04]
 
 
 def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3.6, wear_m=0.003,
                noise_ue=5.0, gain_pct=1.0, offset_ue=20.0, drift_ue=2.0, jitter_deg=0.2,
-               nuisances=True, params=PAPER_205_55R16, load_grid=2048):
+               nuisances=True, params=PAPER_205_55R16, load_grid=LOAD_GRID):
     """Cramér-Rao bounds (wear [mm], load [N]) for one trace at one operating point."""
     nominal = {"load_N": load_N, "slip_ratio": slip_ratio, "wear_m": wear_m, **{k: v for k, (v, _) in PRIORS.items()}}
     steps = dict(STEPS)
@@ -126,7 +130,7 @@ def main() -> None:
     if args.grid_check:
         fine = [wear_bound(s, noise_ue=args.noise_ue, params=params, load_grid=args.grid_check)[0] for s in slips]
         coarse = np.array(result["wear_std_mm"]["default data"])
-        result["grid_check"] = {"load_grid": [2048, args.grid_check], "wear_std_mm_fine": fine,
+        result["grid_check"] = {"load_grid": [LOAD_GRID, args.grid_check], "wear_std_mm_fine": fine,
                                 "max_rel_diff": float(np.max(np.abs(coarse - fine) / np.array(fine)))}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -147,7 +151,7 @@ def main() -> None:
         print(f"{s:10.4f} " + " ".join(f"{table[k][i][0]:23.3f} mm" for k in table))
     if args.grid_check:
         g = result["grid_check"]
-        print(f"\nload grid 2048 vs {args.grid_check}: largest relative change of the bound {g['max_rel_diff']:.3f}")
+        print(f"\nload grid {LOAD_GRID} vs {args.grid_check}: largest relative change of the bound {g['max_rel_diff']:.3f}")
     print(f"\nfigure and table in {out}")
 
 
