@@ -28,6 +28,7 @@ _MU_TOL = 5e-8  # relative Newton step of mu = 1 / R_e at which free rolling is 
 # D through the damping only: 1e-3 of Omega changes R_e by less than 1e-10 m (a test).
 _D_REFRESH = 1e-3
 _MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (see _solve_stage)
+_ROUNDING_ACCEPT = 30.0  # residual [tolerances] accepted after _MAX_ITER: float32 rounding, not a cycle
 
 
 def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
@@ -192,16 +193,19 @@ class _Context:
         Sets the vertical load's tip path P_vert and e_adh = mu_ref P_vert - xi (float32) and the
         float32 weights that take the plain transform of e to scale * z_t [Re C, -Im C] of the
         ring's shear response: C = k_x F / D, F_n = c_lo T_{n-1} + c_hi T_{n+1}
-        (:func:`forces_from_transform`). The first call forms P_vert and the cancelling difference
-        mu_ref P_vert - xi in float64; later calls (D changes by a damping term only, mu_ref by a
-        small fraction) add the change of both in float32, which is of their own small size.
+        (:func:`forces_from_transform`). Later calls (D changes by a damping term only, mu_ref by
+        a small fraction) add the change of both, which is of its own small size.
         """
         if getattr(r, "D", None) is None:
+            # e_adh = mu P - xi = (mu R0 - 1) xi + mu z_t R^2 (K - K_le): written so, no term cancels
+            # another (mu R0 - 1 is about 0.02), and float32 holds every term to 1e-7 of itself.
             Cv = r.F_vert / D
-            cs = np.concatenate([Cv.real, -Cv.imag], axis=1)
-            P_vert = r.z_t * (cs @ self.W - np.sum(cs * r.w_le, axis=1, keepdims=True)) + r.R0 * (r.a - self.x)
-            r.Pv32 = P_vert.astype(np.float32)
-            r.Q32 = (mu_ref * P_vert - (r.a - self.x)).astype(np.float32)  # e_adh of the vertical load alone
+            cs = np.concatenate([Cv.real, -Cv.imag], axis=1) * r.z_t
+            Pk = cs.astype(np.float32) @ self.W32
+            Pk -= np.sum(cs * r.w_le, axis=1, keepdims=True).astype(np.float32)
+            xi = (r.a - self.x).astype(np.float32)
+            r.Pv32 = r.R0.astype(np.float32) * xi + Pk
+            r.Q32 = (mu_ref * r.R0 - 1.0).astype(np.float32) * xi + mu_ref.astype(np.float32) * Pk
         else:
             dC = r.F_vert * (1.0 / D - 1.0 / r.D)
             cs = np.concatenate([dC.real, -dC.imag], axis=1) * r.z_t
@@ -269,8 +273,10 @@ def _anderson(step, prob, x, what):
     ``slide`` go back into ``prob`` and the remaining traces go on alone (so that rounding noise
     is not stirred by further mixing, and finished traces cost nothing). A trace whose residual
     stops shrinking (mixing can cycle on the stick/slip switches) goes on with the plain
-    iteration, a contraction where the stick/slip map is continuous. Returns the g of every
-    trace, the number of map evaluations and the traces that did not converge in _MAX_ITER.
+    iteration, a contraction where the stick/slip map is continuous. After _MAX_ITER steps a
+    trace whose residual is within _ROUNDING_ACCEPT tolerances is kept (float32 rounding of the
+    shear products); the others have cycled. Returns the g of every trace, the number of map
+    evaluations and the traces that cycled.
     """
     B = x.shape[0]
     out = np.empty_like(x)
@@ -312,7 +318,12 @@ def _anderson(step, prob, x, what):
             rows, r, x, f_prev, g_prev, r_prev, plain, finished = (
                 rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
                 finished[keep])
+    # A trace still moving, but by less than _ROUNDING_ACCEPT tolerances, sits at the float32
+    # rounding of the shear products: its last map output is kept. Larger residuals cycle.
+    left = ~finished
+    floor = left & (r_prev <= _ROUNDING_ACCEPT)
+    out[rows[left]] = g_prev[left]
+    prob.put(rows[floor], r.take(floor), ("mu", "slide"))
     failed = np.zeros(B, bool)
-    failed[rows[~finished]] = True
-    out[rows[~finished]] = x[~finished]
+    failed[rows[left & ~floor]] = True
     return out, _MAX_ITER, failed

@@ -151,7 +151,8 @@ def main() -> None:
         print(f"{s:10.4f} " + " ".join(f"{table[k][i][0]:23.3f} mm" for k in table))
     if args.grid_check:
         g = result["grid_check"]
-        print(f"\nload grid {LOAD_GRID} vs {args.grid_check}: largest relative change of the bound {g['max_rel_diff']:.3f}")
+        print(f"\nload grid {LOAD_GRID} vs {args.grid_check}: largest relative change of the bound "
+              f"{g['max_rel_diff']:.3f}")
     print(f"\nfigure and table in {out}")
 
 

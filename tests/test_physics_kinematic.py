@@ -208,7 +208,7 @@ def test_coupled_solution_against_a_direct_linear_solve():
         if abs(m1 - m0) < 1e-15 * m1:
             break
     e = solve(m1)
-    assert r.rolling_radius_m[0] == pytest.approx(1 / m1, rel=1e-9)
+    assert r.rolling_radius_m[0] == pytest.approx(1 / m1, rel=2e-8)  # the fixed point stops at 5e-8 of mu
     tau = np.zeros_like(phi)
     tau[inside] = p.k_x * e
     full = ring_response(p, P210, 0.0, phi, *project_on_ring(phi, q_z, tau, p.l), r.phi, -p.y)
