@@ -25,8 +25,8 @@ slip_ratio:
 
 mu_s: {min: 0.7, max: 1.1}                # wet to dry asphalt, static friction
 mu_d_over_mu_s: {min: 0.7, max: 0.9}      # sliding / static friction ratio
-unitire_n: {min: 1.5, max: 3.0}           # footprint pressure: rounder .. flatter
-unitire_lambda: {min: 0.0, max: 0.3}      # concave-convex factor
+unitire_n: {min: 1.5, max: 3.0}           # flattest uniformity n_max the footprint law reaches
+unitire_lambda: {min: -0.15, max: 0.15}   # offset on the footprint law's concave-convex factor
 unitire_skew: {min: 0.0, max: 0.1}        # forward shift of the centre of pressure; keep |B| <= 1
 zeta: {min: 0.03, max: 0.06}              # modal damping ratio
 

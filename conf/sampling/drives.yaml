@@ -8,8 +8,8 @@ wear_levels_mm:
   values: null
 
 mu_d_over_mu_s: {min: 0.7, max: 0.9}      # compound: sliding / static friction
-unitire_n: {min: 1.5, max: 3.0}           # footprint pressure shape: rounder .. flatter
-unitire_lambda: {min: 0.0, max: 0.3}      # concave-convex factor
+unitire_n: {min: 1.5, max: 3.0}           # flattest uniformity n_max the footprint law reaches
+unitire_lambda: {min: -0.15, max: 0.15}   # offset on the footprint law's concave-convex factor
 unitire_skew: {min: 0.0, max: 0.1}        # forward shift of the centre of pressure; keep |B| <= 1
 zeta: {min: 0.03, max: 0.06}              # modal damping ratio of the belt
 

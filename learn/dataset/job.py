@@ -31,7 +31,7 @@ __all__ = ["TIRE_KEYS", "ALGORITHM_VERSION", "BLOCK", "PHYSICS_LABELS", "PHYSICS
 
 #: Bumped whenever the same config would give other bytes; part of the plan hash, so that a
 #: dataset is never resumed or reported complete by code that computes it differently.
-ALGORITHM_VERSION = 2
+ALGORITHM_VERSION = 3
 BLOCK = 1024  # traces per computation block inside a shard (fixed: part of the data's definition)
 
 #: Physics outputs stored as label columns (name -> (result attribute, scale)).
@@ -41,6 +41,8 @@ PHYSICS_LABELS = {
     "Fx_N": ("Fx_N", 1.0),
     "sliding_fraction": ("sliding_fraction", 1.0),
     "omega_rad_s": ("omega_rad_s", 1.0),
+    "rolling_radius_mm": ("rolling_radius_m", 1e3),
+    "static_friction_used": ("static_friction_used", 1.0),
 }
 #: Units of the :data:`PHYSICS_LABELS` columns.
 PHYSICS_LABEL_UNITS = {
@@ -49,6 +51,8 @@ PHYSICS_LABEL_UNITS = {
     "Fx_N": "longitudinal road force on the tyre, + forward [N]",
     "sliding_fraction": "share of the contact length that slides [-]",
     "omega_rad_s": "wheel angular speed [rad/s]",
+    "rolling_radius_mm": "effective rolling radius R_e of free rolling (F_x = 0) [mm]",
+    "static_friction_used": "static friction of the solve; below mu_s where no steady stick/slip exists [-]",
 }
 
 

@@ -194,8 +194,14 @@ class SamplingPlan:
 
 
 def check_unitire(ranges: dict, where: str) -> None:
-    """|B| <= 1 over the whole (n, lambda, skew) box of ``ranges``, else the pressure turns negative."""
-    grid = [np.linspace(*ranges[k], 9) for k in ("unitire_n", "unitire_lambda", "unitire_skew")]
+    """|B| <= 1 over the whole (n, lambda, skew) box of ``ranges``, else the pressure turns negative.
+
+    With the load-dependent footprint ``unitire_n`` is the flattest uniformity n_max and the law
+    moves n between 1 and it, so the box starts at n = 1.
+    """
+    n_lo, n_hi = ranges["unitire_n"]
+    grid = [np.linspace(min(1.0, n_lo), n_hi, 9), np.linspace(*ranges["unitire_lambda"], 9),
+            np.linspace(*ranges["unitire_skew"], 9)]
     n, lam, skew = np.meshgrid(*grid, indexing="ij")
     _, B = unitire_coefficients(n, lam, skew)
     if np.max(np.abs(B)) > 1.0:

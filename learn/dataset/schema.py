@@ -6,8 +6,8 @@ its full key. :func:`load` then builds the dataclasses, whose ``__post_init__`` 
 range and names the key (:class:`learn.config.ConfigError`), before any work.
 
 The tyre has one vocabulary: config keys carry their SI unit (``R_m``, ``E_Pa``); the one
-table from them to :class:`physics.TireParameters` fields is :data:`TIRE_KEYS`, read off
-:class:`TireConfig`'s field metadata.
+table from them to :class:`physics.TireParameters` fields is ``physics.CONFIG_KEYS``
+(:data:`TIRE_KEYS`), which :class:`TireConfig`'s fields follow.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from physics import TireParameters
+from physics import CONFIG_KEYS, TireParameters, tire_from_config
 
 from ..config import ConfigError, check_keys, integer, number
 from .drives import DrivePlan, TyrePlan
@@ -62,17 +62,17 @@ class TireConfig:
     q_ra2: float | None = _tire("q_ra2", "contact-length coefficient [-]")
     I_r_kg_m2: float | None = _tire("I_r", "rim + hub inertia [kg m^2]")
     n_modes: int | None = _tire("n_modes", "ring modes in the modal sum [-]")
+    footprint: str | None = _tire("footprint", "Unitire shape: 'load_dependent' law or 'constant' (paper)")
+    tread_shear: str | None = _tire("tread_shear", "bristle shear: 'kinematic' or 'slip_only' (paper)")
+    footprint_centre_ratio: float | None = _tire("footprint_centre_ratio",
+                                                 "centre contact pressure / inflation pressure [-]")
 
     def parameters(self, where: str = "tire") -> TireParameters:
         """The :class:`physics.TireParameters`; its range errors name the config key."""
-        values = {TIRE_KEYS[k]: v for k, v in self.values().items()}
         try:
-            return TireParameters(**values)
-        except (ValueError, TypeError) as err:
-            msg = str(err)
-            for key, name in TIRE_KEYS.items():
-                msg = msg.replace(f"TireParameters.{name} ", f"{where}.{key} ")
-            raise ConfigError(msg) from None
+            return tire_from_config(self.values(), where)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
     def values(self) -> dict:
         """The keys that are set (``name`` excluded), in config units."""
@@ -80,8 +80,9 @@ class TireConfig:
                 if f.name != "name" and getattr(self, f.name) is not None}
 
 
-#: Tyre config key (unit in the name) -> :class:`physics.TireParameters` field (SI).
-TIRE_KEYS = {f.name: f.metadata["field"] for f in dataclasses.fields(TireConfig) if "field" in f.metadata}
+#: Tyre config key (unit in the name) -> :class:`physics.TireParameters` field (SI): the physics
+#: package's own table, which TireConfig's fields follow one to one.
+TIRE_KEYS = dict(CONFIG_KEYS)
 
 
 @dataclass

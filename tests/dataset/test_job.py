@@ -95,3 +95,19 @@ def test_paper_tire_config_is_the_physics_default():
 
     job, _ = build_job(compose_config())
     assert job.tire == PAPER_205_55R16
+
+
+def test_tire_config_follows_the_physics_table_one_to_one():
+    """One tyre vocabulary: the schema's fields are exactly physics.CONFIG_KEYS, mapped alike."""
+    import dataclasses
+
+    from learn.dataset.schema import TireConfig
+    from physics import CONFIG_KEYS
+
+    fields = {f.name: f.metadata["field"] for f in dataclasses.fields(TireConfig) if "field" in f.metadata}
+    assert fields == CONFIG_KEYS
+
+
+def test_paper_exact_tire_selects_the_paper_model():
+    job, _ = build_job(compose_config(["tire=paper_exact"]))
+    assert (job.tire.footprint, job.tire.tread_shear) == ("constant", "slip_only")
