@@ -37,15 +37,38 @@ import numpy as np  # noqa: E402
 from physics import PAPER_205_55R16, PAPER_EXACT, simulate_batch  # noqa: E402
 
 SQ12 = np.sqrt(12.0)
-#: Nuisance parameters: nominal value and prior standard deviation (uniform ranges of
-#: conf/sampling/default.yaml turned into their standard deviation). With the load-dependent
-#: footprint unitire_n is the law's flattest uniformity and unitire_lambda its offset.
-PRIORS = {
-    "mu_s": (0.9, 0.4 / SQ12), "unitire_n": (2.25, 1.5 / SQ12), "unitire_lambda": (0.15, 0.3 / SQ12),
-    "unitire_skew": (0.05, 0.1 / SQ12), "zeta": (0.045, 0.03 / SQ12),
-    "k_w": (9.5e5, 9.5e5 * 0.1 / SQ12), "k_v": (2.1e5, 2.1e5 * 0.1 / SQ12),
-    "E": (6.0e8, 6.0e8 * 0.1 / SQ12), "k_x": (9.0e6, 9.0e6 * 0.2 / SQ12),
-}
+
+
+def dataset_priors(overrides=()) -> tuple[dict, dict]:
+    """Priors of the default dataset, read from its configs (conf/generate.yaml and groups).
+
+    Returns ``(priors, sensor)``: ``priors`` maps each nuisance to (nominal value, standard
+    deviation): a uniform range [a, b] of ``sampling`` to ((a + b) / 2, (b - a) / sqrt(12)), a
+    stiffness spread of p % to the tyre's value and 2 p / 100 / sqrt(12) of it. ``sensor`` holds
+    the gauge's noise, gain error, offset, drift and jitter RMS. (With the load-dependent
+    footprint unitire_n is the law's flattest uniformity and unitire_lambda its offset.)
+    """
+    from omegaconf import OmegaConf
+
+    from learn.dataset.generate import compose_config
+    from learn.dataset.sampling import STIFFNESS
+    from physics import tire_from_config
+
+    cfg = OmegaConf.to_container(compose_config(list(overrides)), resolve=True)
+    sampling, sensor = cfg["sampling"], cfg["sensor"]
+    tire = tire_from_config({k: v for k, v in cfg["tire"].items() if v is not None})
+    priors = {k: ((sampling[k]["min"] + sampling[k]["max"]) / 2, (sampling[k]["max"] - sampling[k]["min"]) / SQ12)
+              for k in ("mu_s", "unitire_n", "unitire_lambda", "unitire_skew", "zeta")}
+    for field, column in STIFFNESS.items():
+        value = getattr(tire, field)
+        priors[field] = (value, value * 2 * sampling["stiffness_variation_pct"][column] / 100 / SQ12)
+    return priors, {"noise_ue": sensor["noise_ue_rms"], "gain_pct": sensor["gain_error_pct_rms"],
+                    "offset_ue": sensor["offset_ue_rms"], "drift_ue": sensor["drift_ue_rms"],
+                    "jitter_deg": sensor["trigger_jitter_deg_rms"]}
+
+
+#: Nuisance priors and gauge settings of the default dataset (not a copy: read from conf/).
+PRIORS, SENSOR = dataset_priors()
 #: Central-difference half steps of the estimated quantities (wear [m], load [N], slip [-]) and
 #: of the nuisances (in prior standard deviations). Large enough that the fixed point's
 #: tolerance (about 1e-9 strain) stays far below the strain changes they cause.
@@ -59,7 +82,8 @@ SLIPS = [-0.08, -0.05, -0.03, -0.02, -0.01, -0.005, -0.003, -0.002, -0.001, -0.0
 
 
 def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3.6, wear_m=0.003,
-               noise_ue=5.0, gain_pct=1.0, offset_ue=20.0, drift_ue=2.0, jitter_deg=0.2,
+               noise_ue=SENSOR["noise_ue"], gain_pct=SENSOR["gain_pct"], offset_ue=SENSOR["offset_ue"],
+               drift_ue=SENSOR["drift_ue"], jitter_deg=SENSOR["jitter_deg"],
                nuisances=True, params=PAPER_205_55R16, load_grid=LOAD_GRID):
     """Cramér-Rao bounds (wear [mm], load [N]) for one trace at one operating point."""
     nominal = {"load_N": load_N, "slip_ratio": slip_ratio, "wear_m": wear_m, **{k: v for k, (v, _) in PRIORS.items()}}
@@ -111,7 +135,8 @@ CASES = {
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/information")
-    ap.add_argument("--noise-ue", type=float, default=5.0, help="white gauge noise [microstrain RMS]")
+    ap.add_argument("--noise-ue", type=float, default=SENSOR["noise_ue"],
+                    help="white gauge noise [microstrain RMS] (default: conf/sensor/default.yaml)")
     ap.add_argument("--tire", choices=("default", "paper_exact"), default="default",
                     help="the default model or the paper's (fixed footprint, slip-only brush)")
     ap.add_argument("--grid-check", type=int, default=0, metavar="N",

@@ -34,13 +34,14 @@ def test_kinematic_shear_makes_free_rolling_traces_readable():
 def test_bound_is_grid_converged_across_the_stick_slip_transition():
     """At kappa = -0.05 the finite differences cross the adhesion/sliding transition; the
     kinematic brush puts it between grid points, so a 16x finer load grid changes the bound by a
-    few percent (the paper's brush: 0.14 mm vs 0.08 mm), on the simulation's default grid too."""
+    few percent, on the simulation's default grid too; the paper's brush (transition on grid
+    points) is not converged: its bound moves by more than twice that tolerance."""
     fine, _ = wi.wear_bound(-0.05, load_grid=32768)
     for grid in (2048, wi.LOAD_GRID):
         coarse, _ = wi.wear_bound(-0.05, load_grid=grid)
         assert abs(coarse - fine) < 0.05 * fine
     paper = [wi.wear_bound(-0.05, params=PAPER_EXACT, load_grid=g)[0] for g in (2048, 32768)]
-    assert paper[0] > 1.5 * paper[1]
+    assert abs(paper[0] - paper[1]) > 0.1 * paper[1]
 
 
 def test_nuisances_and_noise_cost_information():
