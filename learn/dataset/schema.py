@@ -86,18 +86,27 @@ TIRE_KEYS = dict(CONFIG_KEYS)
 
 
 @dataclass
-class StorageConfig:
-    """``storage``: the on-disk layout (changing any of these changes the data)."""
+class _Grids:
+    """The angle grids every layout stores (changing any of these changes the data)."""
 
-    shard_size: int = MISSING   # traces per shard [-]
     n_angles: int = MISSING     # points per revolution of the stored trace [-]
     load_grid: int = MISSING    # points per revolution of the contact-load grid [-]
     store_clean: bool = False   # also store the pre-sensor strain
 
     def check(self, n_modes: int) -> None:
-        integer(self.shard_size, "storage.shard_size", 1, 1 << 20)
         integer(self.n_angles, "storage.n_angles", 2 * n_modes + 2, 1 << 16)
         integer(self.load_grid, "storage.load_grid", 256, 1 << 16)
+
+
+@dataclass
+class StorageConfig(_Grids):
+    """``storage``: the on-disk layout (changing any of these changes the data)."""
+
+    shard_size: int = MISSING   # traces per shard [-]
+
+    def check(self, n_modes: int) -> None:
+        integer(self.shard_size, "storage.shard_size", 1, 1 << 20)
+        super().check(n_modes)
 
 
 @dataclass
@@ -172,18 +181,14 @@ def load(cfg) -> GenerateConfig:
 
 
 @dataclass
-class DriveStorageConfig:
+class DriveStorageConfig(_Grids):
     """``storage`` of the drive layout: whole drives per shard (changing any of these changes the data)."""
 
     drives_per_shard: int = MISSING  # drives per shard [-]
-    n_angles: int = MISSING          # points per revolution of the stored trace [-]
-    load_grid: int = MISSING         # points per revolution of the contact-load grid [-]
-    store_clean: bool = False        # also store the pre-sensor strain
 
     def check(self, n_modes: int) -> None:
         integer(self.drives_per_shard, "storage.drives_per_shard", 1, 1 << 16)
-        integer(self.n_angles, "storage.n_angles", 2 * n_modes + 2, 1 << 16)
-        integer(self.load_grid, "storage.load_grid", 256, 1 << 16)
+        super().check(n_modes)
 
 
 @dataclass

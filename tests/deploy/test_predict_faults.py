@@ -21,14 +21,6 @@ from learn.deploy.runtime import NO_CARD_FLAG
 from learn.io import temp_target
 from tests.helpers import ROOT
 from tests.helpers.fs import mount_namespaces, run_on_tmpfs
-from tests.helpers.runs import exported
-
-
-@pytest.fixture(scope="module")
-def exp():
-    e = exported()
-    assert e["result"].returncode == 0, e["result"].stderr[-3000:]
-    return e
 
 
 @pytest.fixture(scope="module")

@@ -7,14 +7,7 @@ import onnxruntime as ort
 import pandas as pd
 import pytest
 
-from tests.helpers.runs import N_ANGLES, exported, run_script
-
-
-@pytest.fixture(scope="module")
-def exp():
-    e = exported()
-    assert e["result"].returncode == 0, e["result"].stderr[-3000:]
-    return e
+from tests.helpers.runs import N_ANGLES, run_script
 
 
 @pytest.fixture(scope="module")
