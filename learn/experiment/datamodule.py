@@ -8,6 +8,13 @@ when pickled), and batches are read with one sorted fancy-index per batch
 Splits come from :class:`learn.experiment.splits.WearLevelSplit`: held-out wear levels never enter the
 train or validation loaders; the normalisation constants of the CNN are computed from the
 training traces only.
+
+Under DDP (``trainer=ddp_cpu`` / ``ddp``) Lightning replaces each loader's sampler by a
+``DistributedSampler`` (``use_distributed_sampler``, on by default): process ``r`` of ``W``
+reads every ``W``-th trace of the epoch's permutation (seeded by ``seed`` and the epoch), so
+the shards are disjoint and cover the set; a set whose size is not a multiple of ``W`` is
+padded with its first traces. ``batch_size`` is per process: the optimiser step sees
+``W * batch_size`` traces.
 """
 
 from __future__ import annotations
@@ -52,8 +59,9 @@ def _collate(batch):
 class TraceDataset(Dataset):
     """Traces ``indices`` of the dataset at ``path`` as dicts of float32 tensors.
 
-    Items: ``strain`` (n_angles,) [-], ``pressure_kPa``, ``speed_kmh`` (scalars) and ``targets``
-    (tread_depth_mm, load_N). Use with ``collate_fn=_collate`` (batched reads).
+    Items: ``strain`` (n_angles,) [-], ``pressure_kPa``, ``speed_kmh`` (scalars), ``targets``
+    (tread_depth_mm, load_N) and ``index`` (the trace's row in the dataset, int64). Use with
+    ``collate_fn=_collate`` (batched reads).
     """
 
     def __init__(self, path, indices, dataset=None):
@@ -93,6 +101,7 @@ class TraceDataset(Dataset):
         out = {"strain": torch.from_numpy(strain)}
         for k, v in self._cols.items():
             out[k] = torch.from_numpy(v[rows])
+        out["index"] = torch.from_numpy(rows)
         return out
 
     def __getitem__(self, item):

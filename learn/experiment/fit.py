@@ -1,7 +1,9 @@
 """Fitting each model family on the training traces; :data:`FAMILIES` maps ``model.family`` to it.
 
-A family turns ``(cfg, datamodule, mlflow run, run dir)`` into a :class:`Fitted` model that can
-predict any traces of the dataset and log itself to MLflow. Model selection (early stopping,
+A family turns ``(cfg, datamodule, tracker, run dir)`` into a :class:`Fitted` model that can
+predict any traces of the dataset and log itself to MLflow. ``tracker.open()`` opens the job's
+MLflow run (``None`` without one, :class:`learn.experiment.train.RunOpener`); a family calls it
+only on the global-zero process, so that a DDP job makes one run. Model selection (early stopping,
 checkpoint choice, learning curves, leave-one-level-out) only ever sees the training and
 validation traces of the training wear levels. A new family is one function here plus its
 ``conf/model/<name>.yaml``.
@@ -9,6 +11,7 @@ validation traces of the training wear levels. A new family is one function here
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,7 +33,11 @@ __all__ = ["Fitted", "FAMILIES", "fit_cnn", "fit_features"]
 
 @dataclass
 class Fitted:
-    """A trained model: ``predict(dataset, indices) -> (mean, std)``, history, CV, logger."""
+    """A trained model: ``predict(dataset, indices) -> (mean, std)``, history, CV, logger.
+
+    ``throughput`` (CNN): ``{"world_size", "epochs": [{"epoch", "train_s", "traces",
+    "traces_per_s"}]}``, the training speed of each epoch over all processes.
+    """
 
     model: object
     predict: Callable
@@ -38,6 +45,7 @@ class Fitted:
     cv: list = field(default_factory=list)
     log_model: Callable | None = None
     is_global_zero: bool = True
+    throughput: dict = field(default_factory=dict)
 
 
 class _History(L.Callback):
@@ -53,30 +61,66 @@ class _History(L.Callback):
         self.rows.append({"epoch": trainer.current_epoch + 1, **m})
 
 
+class _Throughput(L.Callback):
+    """Wall time [s] and traces per second of each training epoch, over all processes.
+
+    The clock runs from the epoch start to the end of the last training batch (validation is not
+    counted); under DDP every step ends with the gradient all-reduce, so each process's clock
+    covers the slowest one. ``traces`` is this process's count times the world size (the
+    DistributedSampler's shards have equal sizes).
+    """
+
+    def __init__(self):
+        self.rows = []
+        self._t0 = self._t1 = None
+        self._n = 0
+
+    def on_train_epoch_start(self, trainer, pl_module):
+        self._t0, self._t1, self._n = time.perf_counter(), None, 0
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self._n += int(len(batch["strain"]))
+        self._t1 = time.perf_counter()
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        if self._t1 is None:
+            return
+        seconds, traces = self._t1 - self._t0, self._n * trainer.world_size
+        self.rows.append({"epoch": trainer.current_epoch + 1, "train_s": seconds, "traces": traces,
+                          "traces_per_s": traces / seconds if seconds > 0 else float("nan")})
+
+
 # Explicit requirements: MLflow's inference re-loads the model in a subprocess (slow).
 _PIP = {"cnn": [f"torch=={torch.__version__.split('+')[0]}", "numpy"],
         "features": ["scikit-learn", "skops", "numpy", "scipy"]}
 
 
-def fit_cnn(cfg, dm, run, run_dir) -> Fitted:
-    """Train the CNN with Lightning; the best checkpoint (validation loss) is the model."""
+def fit_cnn(cfg, dm, tracker, run_dir) -> Fitted:
+    """Train the CNN with Lightning; the best checkpoint (validation loss) is the model.
+
+    Under DDP (``trainer=ddp_cpu``, ``ddp``) every process runs this; the trainer knows its
+    rank before ``fit`` (from the launcher's environment), so only global rank 0 opens the MLflow
+    run and attaches Lightning's ``MLFlowLogger`` to it; the others log nothing.
+    """
     from ..models.cnn import PackedInputs
 
     net = instantiate(cfg.model.net, n_angles=dm.n_angles)
     net.fit_normalisation(**dm.normalisation_sample())
     module = instantiate(cfg.model.module, net=net)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
-    history = _History()
-    logger = tracking.lightning_logger(cfg, run) if run is not None else False
-    trainer = instantiate(cfg.trainer, callbacks=callbacks + [history], logger=logger,
+    history, speed = _History(), _Throughput()
+    trainer = instantiate(cfg.trainer, callbacks=callbacks + [history, speed], logger=False,
                           default_root_dir=str(run_dir))
+    run = tracker.open() if trainer.is_global_zero else None
+    if run is not None:
+        trainer.loggers = [tracking.lightning_logger(cfg, run)]
     trainer.fit(module, datamodule=dm)
+    if not trainer.is_global_zero:  # rank 0 saved the one checkpoint; it evaluates and writes
+        return Fitted(module.net, None, history.rows, is_global_zero=False)
     ckpt = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
     if ckpt:
         module.load_state_dict(torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"])
     net = module.net.cpu().eval()
-    if not trainer.is_global_zero:
-        return Fitted(net, None, history.rows, is_global_zero=False)
     net_config = OmegaConf.to_container(cfg.model.net, resolve=True)
     net_config.pop("_target_", None)
     net_config["n_angles"] = dm.n_angles
@@ -91,7 +135,8 @@ def fit_cnn(cfg, dm, run, run_dir) -> Fitted:
             y = packed(torch.from_numpy(x)).numpy()
         tracking.log_model("cnn", packed, x, y, pip_requirements=_PIP["cnn"])
 
-    return Fitted(net, lambda ds, idx: predict_cnn(net, ds, idx), history.rows, log_model=log_model)
+    return Fitted(net, lambda ds, idx: predict_cnn(net, ds, idx), history.rows, log_model=log_model,
+                  throughput={"world_size": int(trainer.world_size), "epochs": speed.rows})
 
 
 def _column_rmse(column: int, relative: bool = False):
@@ -103,8 +148,9 @@ def _column_rmse(column: int, relative: bool = False):
     return make_scorer(score)
 
 
-def fit_features(cfg, dm, run, run_dir) -> Fitted:
+def fit_features(cfg, dm, tracker, run_dir) -> Fitted:
     """Fit a scikit-learn estimator on strain features; learning curve and leave-one-level-out."""
+    tracker.open()  # one process: it is the global zero
     mcfg = cfg.model
     ds, idx = dm.dataset, dm.indices
     smooth = int(mcfg.smooth_samples)

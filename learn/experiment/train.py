@@ -34,7 +34,7 @@ from .report import write_report
 from .schema import TrainConfig, check
 from .splits import wear_levels_mm
 
-__all__ = ["train", "run_dir_of", "check_no_leak"]
+__all__ = ["train", "run_dir_of", "check_no_leak", "RunOpener"]
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,29 @@ def check_no_leak(wear_mm, indices, split) -> None:
             raise RuntimeError(f"{int(bad.sum())} {part} traces carry held-out wear levels {held}")
 
 
+class RunOpener:
+    """The job's MLflow run, opened on first :meth:`open` (``None`` with ``logger=none``).
+
+    The fitting function opens it once it knows its process rank: under DDP every process runs
+    :func:`train`, and only the global-zero one may open a run, so that exactly one comes out.
+    Opening logs the params, the config and the dataset input; the run ends with the job.
+    """
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, dataset, stack: contextlib.ExitStack):
+        self.cfg, self.run_dir, self.dataset, self._stack = cfg, run_dir, dataset, stack
+        self.enabled = cfg.logger.get("mlflow") is not None
+        self.run = None
+
+    def open(self):
+        if self.run is None and self.enabled:
+            cfg = self.cfg
+            self.run = self._stack.enter_context(tracking.mlflow_run(
+                cfg, self.run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
+                tags={"model": cfg.model.name, "family": cfg.model.family}))
+            tracking.log_dataset_input(self.dataset)
+        return self.run
+
+
 def train(cfg: DictConfig) -> dict:
     """Train and evaluate the model of ``cfg``; returns the run summary (see module doc)."""
     check(cfg, TrainConfig)
@@ -79,18 +102,14 @@ def train(cfg: DictConfig) -> dict:
     log.info("split %s: %d train, %d val, %s", split.name, len(idx.train), len(idx.val),
              {k: len(v) for k, v in idx.heldout.items()})
 
-    use_mlflow = cfg.logger.get("mlflow") is not None
-    ctx = (tracking.mlflow_run(cfg, run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
-                               tags={"model": cfg.model.name, "family": family})
-           if use_mlflow else contextlib.nullcontext())
     t0 = time.perf_counter()
-    with ctx as run:
-        if run is not None:
-            tracking.log_dataset_input(ds)
-        fitted = FAMILIES[family](cfg, dm, run, run_dir)
+    with contextlib.ExitStack() as stack:
+        tracker = RunOpener(cfg, run_dir, ds, stack)
+        fitted = FAMILIES[family](cfg, dm, tracker, run_dir)
         if not fitted.is_global_zero:  # DDP: only rank 0 evaluates and writes
             return {}
         train_time_s = time.perf_counter() - t0
+        run = tracker.open()  # a no-op when the family opened it (or logger=none)
 
         sets = {"val": idx.val, **idx.heldout}
         pred = pd.concat([prediction_frame(ds.labels, ix, *fitted.predict(ds, ix), set_name)
@@ -106,6 +125,7 @@ def train(cfg: DictConfig) -> dict:
             "heldout": {k: list(v) for k, v in idx.heldout_levels_mm.items()},
             "dataset": str(Path(cfg.data.path).resolve()), "metrics": metrics,
             "leave_one_level_out": fitted.cv, "history": fitted.history,
+            "throughput": fitted.throughput,
         }
         _write_outputs(run_dir, pred, summary)
         if run is not None:
@@ -119,6 +139,8 @@ def _log_run(cfg, run_dir: Path, summary: dict, fitted, ds, idx):
 
     tracking.log_metrics(summary["metrics"])
     mlflow.log_metrics({"train_time_s": summary["train_time_s"], "peak_memory_MB": summary["peak_memory_MB"]})
+    for row in (summary["throughput"] or {}).get("epochs", []):
+        mlflow.log_metric("throughput/train_traces_per_s", row["traces_per_s"], step=row["epoch"])
     for row in summary["leave_one_level_out"]:
         mlflow.log_metric("lolo/tread_depth_rmse_mm", row["tread_depth_rmse_mm"],
                           step=int(round(row["level_mm"] * 1000)))

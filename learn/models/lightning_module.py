@@ -65,8 +65,9 @@ class WearCNN(L.LightningModule):
         else:
             per = 0.5 * (log_var + sq * torch.exp(-log_var) + math.log(2 * math.pi))
         loss = (per.mean(0) * self.target_weights).sum() / self.target_weights.sum()
+        # Epoch means, reduced over DDP processes once per epoch (no per-step communication).
         self.log(f"{stage}/loss", loss, prog_bar=True, on_epoch=True, on_step=False,
-                 batch_size=y.shape[0], sync_dist=stage != "train")
+                 batch_size=y.shape[0], sync_dist=True)
         pred = (mu.detach() * net.target_std + net.target_mean).float()
         for i, name in enumerate(_RMSE_NAMES):
             metric = self.rmse[f"{stage}_{name}"]

@@ -8,54 +8,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import open_dict
 
-from learn.data import CONF_DIR, make_tiny_dataset
 from learn.experiment.datamodule import WearDataModule
 from learn.experiment.evaluate import evaluate
 from learn.experiment.report import validate_report
 from learn.experiment.splits import SplitIndices, WearLevelSplit
-from learn.experiment.train import check_no_leak, train
+from learn.experiment.train import check_no_leak
+from tests.helpers.train import TINY_CNN, compose_cfg, train_tiny
 
 ROOT = Path(__file__).resolve().parents[2]
 HELD = [1.5, 3.0, 4.5, 6.0]
-TINY_CNN = ["model.net.channels=[4,8,8]", "model.net.hidden=16"]
-TINY = {"gbt": ["model.estimator.max_iter=30"], "gpr": ["model.max_train_traces=150"]}
 
 
-@pytest.fixture(scope="session")
-def tiny(tmp_path_factory):
-    path = tmp_path_factory.mktemp("data") / "tiny"
-    make_tiny_dataset(path, n_traces=520, seed=5, n_angles=256, shard_size=256)
-    return path
-
-
-def _cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name=config_name, return_hydra_config=True, overrides=[
-            f"data.path={tiny}", f"paths.log_dir={tmp_path}",
-            f"hydra.run.dir={tmp_path / run_name}",
-            *([] if "logger=none" in overrides else [
-                f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}",
-                f"logger.mlflow.artifact_location={tmp_path / 'mlartifacts'}"]), *overrides])
-    with open_dict(cfg):
-        cfg.hydra.runtime.output_dir = str(tmp_path / run_name)
-    HydraConfig().set_config(cfg)
-    (tmp_path / run_name).mkdir(parents=True, exist_ok=True)
-    return cfg
-
-
-def _train(model, tiny, tmp_path, extra=()):
-    over = [f"model={model}", "experiment=tiny", *(TINY_CNN if model.startswith("cnn") else []),
-            *TINY.get(model, []), *extra]
-    cfg = _cfg("train", tiny, tmp_path, over, run_name=f"train_{model}")
-    with open_dict(cfg):
-        cfg.hydra = None  # a plain config from here on, as in the template's tests
-    return train(cfg)
+_cfg, _train = compose_cfg, train_tiny
 
 
 @pytest.mark.parametrize("model", ["cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt"])

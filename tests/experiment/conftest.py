@@ -1,0 +1,12 @@
+"""``tiny``: a generated dataset of 520 traces (256 angles, 2 shards) shared by the training tests."""
+
+import pytest
+
+from learn.data import make_tiny_dataset
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "tiny"
+    make_tiny_dataset(path, n_traces=520, seed=5, n_angles=256, shard_size=256)
+    return path
