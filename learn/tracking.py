@@ -250,10 +250,13 @@ def register_onnx(onnx_path, card: dict, *, name: str, uri: str | None = None,
     with mlflow.start_run(run_id=resume, run_name=None if resume else f"export-{name}",
                           tags=None if resume else {"task": "export",
                                                     "training_run_id": str(run_id)}) as run:
+        # Explicit requirements: MLflow would otherwise infer them in a subprocess (~10 s).
         info = mlflow.onnx.log_model(onnx.load(str(onnx_path)), name="onnx_model",
                                      signature=signature, input_example=feeds,
                                      registered_model_name=name,
-                                     onnx_execution_providers=["CPUExecutionProvider"])
+                                     onnx_execution_providers=["CPUExecutionProvider"],
+                                     pip_requirements=[f"onnx=={onnx.__version__}",
+                                                       f"onnxruntime=={ort.__version__}", "numpy"])
         mlflow.log_dict(card, "onnx_model_card/card.json")
         version = info.registered_model_version
     return {"name": name, "version": int(version), "model_uri": f"models:/{name}/{version}",
