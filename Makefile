@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test lint paper bench data bench-data verify-data bench-inference clean
+.PHONY: setup run test lint paper bench data bench-data verify-data bench-inference bench-scaling clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -52,6 +52,11 @@ verify-data: $(STAMP)
 ## ONNX Runtime latency (batch 1 / 256) and model size of the exported CNN.
 bench-inference: $(STAMP)
 	$(BIN)/python scripts/bench_inference.py --model runs/latest/export/cnn.onnx
+
+## Scaling on this machine: generation with 1 / 2 workers, CNN training with 1 process / 2 DDP
+## processes (docs/scaling.md).
+bench-scaling: $(STAMP)
+	$(BIN)/python scripts/bench_scaling.py
 
 clean:
 	rm -rf runs outputs multirun .pytest_cache
