@@ -10,8 +10,9 @@ least disturbed one).
 
 Training: ``scripts/train.py`` (default CNN, ``logger=none``) on that dataset, ``--epochs``
 epochs of ``--train-traces`` training traces, as (a) 1 process with 2 torch threads, (b) 1
-process with 1 thread, (c) ``trainer=ddp_cpu``: 2 processes with 1 thread each and half the
-per-process batch (the same 128-trace optimiser step as (a) and (b)). Traces/s is the median
+process with 2 threads that sleep instead of spinning while they wait (``OMP_WAIT_POLICY=PASSIVE``),
+(c) 1 process with 1 thread, (d) ``trainer=ddp_cpu``: 2 processes with 1 thread each and half
+the per-process batch (the same 128-trace optimiser step as (a) to (c)). Traces/s is the median
 over the epochs after the first (warm-up) of the run's ``throughput`` (``metrics.json``:
 training batches only, validation excluded); the held-out RMSE is printed to show the runs
 train the same model. Prints a table; ``--json`` also writes the figures.
@@ -34,10 +35,11 @@ from learn.dataset.generate import compose_config, run
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: (label, trainer config, torch threads per process, per-process batch size [traces])
-TRAINING = [("1 process x 2 threads", "cpu", 2, 128),
-            ("1 process x 1 thread", "cpu", 1, 128),
-            ("2 DDP processes x 1 thread", "ddp_cpu", 1, 64)]
+#: (label, trainer config, torch threads per process, per-process batch size [traces], extra env)
+TRAINING = [("1 process x 2 threads", "cpu", 2, 128, {}),
+            ("1 process x 2 threads, passive", "cpu", 2, 128, {"OMP_WAIT_POLICY": "PASSIVE"}),
+            ("1 process x 1 thread", "cpu", 1, 128, {}),
+            ("2 DDP processes x 1 thread", "ddp_cpu", 1, 64, {})]
 
 
 def _cores() -> int:
@@ -57,13 +59,14 @@ def bench_generation(out: Path, n_traces: int, shard_size: int, workers: int) ->
 
 
 def bench_training(data: Path, run_dir: Path, trainer: str, threads: int, batch: int, epochs: int,
-                   train_traces: int) -> dict:
+                   train_traces: int, extra_env: dict) -> dict:
     """One ``scripts/train.py`` run; its per-epoch throughput and held-out RMSE."""
     cmd = [sys.executable, str(ROOT / "scripts" / "train.py"), "model=cnn", f"trainer={trainer}",
            f"trainer.max_epochs={epochs}", "trainer.enable_progress_bar=false", "logger=none",
            f"data.path={data}", f"data.max_train_traces={train_traces}", f"data.batch_size={batch}",
            f"torch_threads={threads}", f"hydra.run.dir={run_dir}"]
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}  # each run sets its own
+    env.update({"OMP_NUM_THREADS": str(threads), **extra_env})
     t0 = time.perf_counter()
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -105,9 +108,9 @@ def main() -> None:
             best = max(rows, key=lambda r: r["shard_traces_per_s"])
             result["generation"].append({**best, "all_shard_traces_per_s": [r["shard_traces_per_s"] for r in rows]})
         data = tmp / f"gen_{args.repeat - 1}_w2"
-        for label, trainer, threads, batch in TRAINING:
-            row = bench_training(data, tmp / f"train_{trainer}_{threads}", trainer, threads, batch,
-                                 args.epochs, args.train_traces)
+        for i, (label, trainer, threads, batch, extra_env) in enumerate(TRAINING):
+            row = bench_training(data, tmp / f"train_{i}", trainer, threads, batch, args.epochs,
+                                 args.train_traces, extra_env)
             result["training"].append({"label": label, **row})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -123,7 +126,7 @@ def main() -> None:
     print(f"CNN training (default net), {args.train_traces} traces/epoch, {args.epochs} epochs, "
           "step of 128 traces:")
     for t in result["training"]:
-        print(f"  {t['label']:28s} {t['traces_per_s']:7,.0f} traces/s (x{t['traces_per_s'] / t1:.2f}); "
+        print(f"  {t['label']:31s} {t['traces_per_s']:7,.0f} traces/s (x{t['traces_per_s'] / t1:.2f}); "
               f"held-out interpolation RMSE {t['interpolation_rmse_mm']:.3f} mm; run {t['wall_s']:.0f} s "
               f"[load {t['load_avg_1min']:.1f}]")
     if args.json:
