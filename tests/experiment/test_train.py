@@ -67,10 +67,17 @@ def test_loaders_never_see_heldout_levels(tiny):
     dm = WearDataModule(tiny, WearLevelSplit(), batch_size=64)
     dm.setup()
     held_depths = {round(10.76 - x, 3) for x in HELD}
-    for loader in (dm.train_dataloader(), dm.val_dataloader()):
+    labels = dm.dataset.labels
+    for loader, rows in ((dm.train_dataloader(), dm.indices.train), (dm.val_dataloader(), dm.indices.val)):
+        seen = []
         for batch in loader:
             depths = {round(float(x), 3) for x in batch["targets"][:, 0]}
             assert not depths & held_depths
+            # `index` is each trace's dataset row: its labels are the batch's targets
+            np.testing.assert_array_equal(labels["tread_depth_mm"].to_numpy(np.float32)[batch["index"].numpy()],
+                                          batch["targets"][:, 0].numpy())
+            seen.append(batch["index"].numpy())
+        assert sorted(np.concatenate(seen)) == sorted(rows)
     ext = {round(float(x), 3) for b in dm.heldout_dataloader("extrapolation") for x in b["targets"][:, 0]}
     assert ext == {round(10.76 - 6.0, 3)}
     # the leak check catches a contaminated split
