@@ -22,7 +22,7 @@ import pytest
 
 from tests.helpers import ROOT
 from tests.helpers.servers import HOST, group_alive, post_json, start
-from tests.helpers.train import TINY_CNN
+from tests.helpers.training import TINY_CNN
 
 #: The export parity tolerances (conf/export.yaml): tread depth [mm], load [N].
 TOL_MM, TOL_N = 1e-3, 0.5

@@ -1,4 +1,4 @@
-"""``tiny``: a generated dataset of 520 traces (256 angles, 2 shards) shared by the training tests."""
+"""Fixtures of the experiment tests: ``tiny``, a real generated dataset of 520 traces."""
 
 import pytest
 

@@ -22,7 +22,7 @@ from learn.experiment.datamodule import WearDataModule
 from learn.experiment.splits import WearLevelSplit
 from tests.helpers import ROOT
 from tests.helpers.ddp import rank_shards
-from tests.helpers.train import TINY_CNN, train_tiny
+from tests.helpers.training import TINY_CNN, _cfg, _train
 
 N_TRAIN, BATCH = 256, 32  # per rank: 128 traces, 4 batches; 4 optimiser steps of 64 traces
 COMMON = [*TINY_CNN, f"data.max_train_traces={N_TRAIN}", f"data.batch_size={BATCH}", "torch_threads=1"]
@@ -111,7 +111,7 @@ def test_one_checkpoint_and_one_mlflow_run(ddp_run):
 
 def test_weights_match_single_process_same_steps(ddp_run, tiny, tmp_path):
     """One process, the same 4 steps: each accumulates rank 0's and rank 1's batch of the DDP epoch."""
-    single = train_tiny("cnn", tiny, tmp_path, [
+    single = _train("cnn", tiny, tmp_path, [
         *COMMON, "logger=none", "trainer.accumulate_grad_batches=2",
         "data._target_=tests.helpers.ddp.TwoRankOrderDataModule"])
     assert single["throughput"]["world_size"] == 1
@@ -135,9 +135,7 @@ def _initial_weights(tiny, tmp_path):
     import lightning as L
     from hydra.utils import instantiate
 
-    from tests.helpers.train import compose_cfg
-
-    cfg = compose_cfg("train", tiny, tmp_path, ["model=cnn", "experiment=tiny", *COMMON, "logger=none"],
+    cfg = _cfg("train", tiny, tmp_path, ["model=cnn", "experiment=tiny", *COMMON, "logger=none"],
                       run_name="init")
     L.seed_everything(0, workers=True)
     return {k: v.clone() for k, v in instantiate(cfg.model.net, n_angles=256).state_dict().items()}

@@ -15,13 +15,9 @@ from learn.experiment.evaluate import evaluate
 from learn.experiment.report import validate_report
 from learn.experiment.splits import SplitIndices, WearLevelSplit
 from learn.experiment.train import check_no_leak
-from tests.helpers.train import TINY_CNN, compose_cfg, train_tiny
+from tests.helpers.training import HELD, TINY_CNN, _cfg, _train
 
 ROOT = Path(__file__).resolve().parents[2]
-HELD = [1.5, 3.0, 4.5, 6.0]
-
-
-_cfg, _train = compose_cfg, train_tiny
 
 
 @pytest.mark.parametrize("model", ["cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt"])

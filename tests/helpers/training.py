@@ -1,4 +1,4 @@
-"""Composing the real training configs on a tiny dataset (``tests/experiment``)."""
+"""Training set-up shared by the experiment tests: composed configs and a training run."""
 
 from __future__ import annotations
 
@@ -7,16 +7,15 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import open_dict
 
-from learn.data import CONF_DIR
+from learn.config import CONF_DIR
 from learn.experiment.train import train
 
-#: A CNN small enough to train in a second on the tiny dataset.
+HELD = [1.5, 3.0, 4.5, 6.0]
 TINY_CNN = ["model.net.channels=[4,8,8]", "model.net.hidden=16"]
 TINY = {"gbt": ["model.estimator.max_iter=30"], "gpr": ["model.max_train_traces=150"]}
 
 
-def compose_cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
-    """``conf/<config_name>.yaml`` on the dataset ``tiny``; runs and a sqlite store under ``tmp_path``."""
+def _cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name=config_name, return_hydra_config=True, overrides=[
@@ -32,11 +31,10 @@ def compose_cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
     return cfg
 
 
-def train_tiny(model, tiny, tmp_path, extra=()):
-    """:func:`learn.experiment.train.train` of ``model`` with ``experiment=tiny``; its summary."""
+def _train(model, tiny, tmp_path, extra=()):
     over = [f"model={model}", "experiment=tiny", *(TINY_CNN if model.startswith("cnn") else []),
             *TINY.get(model, []), *extra]
-    cfg = compose_cfg("train", tiny, tmp_path, over, run_name=f"train_{model}")
+    cfg = _cfg("train", tiny, tmp_path, over, run_name=f"train_{model}")
     with open_dict(cfg):
         cfg.hydra = None  # a plain config from here on, as in the template's tests
     return train(cfg)
