@@ -34,7 +34,9 @@ def _env(uri: str | None) -> dict:
     bin_dir = str(Path(sys.executable).parent)  # `mlflow models serve` runs `uvicorn` from PATH
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PATH": bin_dir + os.pathsep + os.environ.get("PATH", ""),
            "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}  # no GenAI job workers in the server
-    env.pop("MLFLOW_TRACKING_URI", None)
+    # mlflow.set_tracking_uri / set_registry_uri of earlier tests in this process export both
+    for key in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI"):
+        env.pop(key, None)
     return {**env, "MLFLOW_TRACKING_URI": uri} if uri else env
 
 
@@ -113,8 +115,15 @@ def _onnx(pipeline, x):
 
 def test_registered_model_loads_back_by_latest(pipeline, monkeypatch):
     import mlflow
+    from mlflow.tracking._model_registry import utils as registry_utils
+    from mlflow.tracking._tracking_service import utils as tracking_utils
 
+    # only the environment names the server (undo what earlier tests in this process set)
+    monkeypatch.setattr(tracking_utils, "_tracking_uri", None)
+    monkeypatch.setattr(registry_utils, "_registry_uri", None)
+    monkeypatch.delenv("MLFLOW_REGISTRY_URI", raising=False)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", pipeline["uri"])
+    assert mlflow.get_registry_uri() == pipeline["uri"]
     model = mlflow.pyfunc.load_model(f"models:/{NAME}/latest")
     x = _sample(pipeline)
     got, want = model.predict(x), _onnx(pipeline, x)
