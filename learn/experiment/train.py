@@ -61,25 +61,25 @@ def check_no_leak(wear_mm, indices, split) -> None:
 
 
 class RunOpener:
-    """The job's MLflow run, opened on first :meth:`open` (``None`` with ``logger=none``).
+    """The job's MLflow run, entered on the first :meth:`open` (``None`` with ``logger=none``).
 
+    ``ctx`` is the not yet entered :func:`learn.tracking.mlflow_run` (or a ``nullcontext``).
     The fitting function opens it once it knows its process rank: under DDP every process runs
     :func:`train`, and only the global-zero one may open a run, so that exactly one comes out.
-    Opening logs the params, the config and the dataset input; the run ends with the job.
+    Opening logs the params, the config and the dataset input; the run ends with ``stack``.
     """
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, dataset, stack: contextlib.ExitStack):
-        self.cfg, self.run_dir, self.dataset, self._stack = cfg, run_dir, dataset, stack
-        self.enabled = cfg.logger.get("mlflow") is not None
+    def __init__(self, ctx, dataset, stack: contextlib.ExitStack):
+        self._ctx, self.dataset, self._stack = ctx, dataset, stack
+        self._opened = False
         self.run = None
 
     def open(self):
-        if self.run is None and self.enabled:
-            cfg = self.cfg
-            self.run = self._stack.enter_context(tracking.mlflow_run(
-                cfg, self.run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
-                tags={"model": cfg.model.name, "family": cfg.model.family}))
-            tracking.log_dataset_input(self.dataset)
+        if not self._opened:
+            self._opened = True
+            self.run = self._stack.enter_context(self._ctx)
+            if self.run is not None:
+                tracking.log_dataset_input(self.dataset)
         return self.run
 
 
@@ -102,9 +102,13 @@ def train(cfg: DictConfig) -> dict:
     log.info("split %s: %d train, %d val, %s", split.name, len(idx.train), len(idx.val),
              {k: len(v) for k, v in idx.heldout.items()})
 
+    use_mlflow = cfg.logger.get("mlflow") is not None
+    ctx = (tracking.mlflow_run(cfg, run_dir, run_name=f"{cfg.model.name}-{cfg.split.name}",
+                               tags={"model": cfg.model.name, "family": family})
+           if use_mlflow else contextlib.nullcontext())
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
-        tracker = RunOpener(cfg, run_dir, ds, stack)
+        tracker = RunOpener(ctx, ds, stack)  # the run opens when the family calls tracker.open()
         fitted = FAMILIES[family](cfg, dm, tracker, run_dir)
         if not fitted.is_global_zero:  # DDP: only rank 0 evaluates and writes
             return {}
