@@ -16,13 +16,14 @@ torch_threads: 2
 run_dirs: ???
 # Also write the report to this directory (e.g. runs/latest); null: only the run directory.
 latest_dir: null
-# Drive-level evaluation (learn/experiment/drives.py): a drive dataset (scripts/generate.py
+# Drive-level evaluation (learn/experiment/drives.py): drive datasets (scripts/generate.py
 # --config-name generate_drives) and the evaluated CNN with a Gaussian-NLL head; path null: off.
 drives:
-  path: null
+  path: null             # evaluated: its tyres at the held-out wear levels
+  train_path: null       # fits the drive estimators: its tyres at the training levels (null: path's)
   model: cnn_nll
   duration_s: 600        # the report's default drive length [s]
-  drive_set_steps: 1500  # optimiser steps of the learned drive model
+  val_fraction: 0.2      # share of the fitting tyres that calibrate the intervals and pick the estimator [-]
   robustness_path: null  # drives of tyres outside the training spread (model mismatch)
 
 hydra:

@@ -4,7 +4,11 @@
     python scripts/run_all.py --models cnn ridge   # a subset
 
 1. generates the default dataset with ``scripts/generate.py`` unless it is already complete, and
-   the drive dataset (``--config-name generate_drives``, ``data/drives-default``);
+   three drive datasets (``--config-name generate_drives``): ``data/drives-train`` (1,000 tyres at
+   the training wear levels, one 10-minute drive each: fits the drive estimators),
+   ``data/drives-heldout`` (30 tyres at the held-out levels, two 30-minute drives each: the
+   drive-level evaluation) and ``data/drives-heldout-mismatch`` (40 held-out tyres outside the
+   training spread);
 2. trains each model with ``scripts/train.py model=<name>`` in its own process (so that the
    peak memory of each model is its own), run directories under ``runs/main/<stamp>/``;
 3. re-evaluates the saved models with ``scripts/evaluate.py`` and writes the combined report to
@@ -25,11 +29,36 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
 #: Drives of tyres outside the training spread (model mismatch): tyre-to-tyre stiffness spread,
 #: footprint shape ranges, gauge gain error and noise doubled; tyres at the held-out levels only.
-MISMATCH = ("n_drives=40", "seed=2492", "sampling.wear_levels_mm.values=[1.5,3.0,4.5,6.0]",
+MISMATCH = ("n_drives=40", "seed=2492", "tyres.drives_per_tyre=1",
             "sampling.stiffness_variation_pct.k_w_N_m2=10", "sampling.stiffness_variation_pct.k_v_N_m2=10",
             "sampling.stiffness_variation_pct.E_Pa=10", "sampling.stiffness_variation_pct.k_x_N_m2=20",
             "sampling.unitire_n.min=1.125", "sampling.unitire_n.max=3.375", "sampling.unitire_lambda.max=0.45",
             "sensor.gain_error_pct_rms=2.0", "sensor.noise_ue_rms=10.0")
+
+
+#: Fitting drives: many tyres, few revolutions each (the drive models learn across tyres).
+DRIVES_TRAIN = ("n_drives=1000", "seed=2493", "tyres.drives_per_tyre=1", "drive.revolution_rate_Hz=0.15")
+#: Evaluation drives: the held-out levels only, two 30-minute drives per tyre.
+DRIVES_HELDOUT = ("n_drives=60", "seed=2491", "tyres.drives_per_tyre=2", "drive.duration_s=1800")
+
+
+def wear_split() -> tuple[list[float], list[float]]:
+    """(training, held-out) wear levels [mm] of the drive datasets: the drive grid of
+    ``conf/generate_drives.yaml`` split by ``conf/split/wear_levels.yaml``."""
+    import learn.dataset.schema  # noqa: F401  (registers the config schemas)
+    import learn.experiment.schema  # noqa: F401
+    from learn.config import compose, to_container
+    from learn.dataset.sampling import wear_levels
+    from physics import TireParameters
+
+    heldout = sorted({float(x) for v in compose("train").split.heldout.values() for x in v})
+    grid = wear_levels(to_container(compose("generate_drives").sampling.wear_levels_mm),
+                       "sampling.wear_levels_mm", TireParameters())
+    return [x for x in grid if round(x, 3) not in {round(h, 3) for h in heldout}], heldout
+
+
+def _levels(values) -> str:
+    return "sampling.wear_levels_mm.values=[" + ",".join(f"{v:g}" for v in values) + "]"
 
 
 def _run(cmd: list[str]) -> None:
@@ -43,8 +72,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", default="data/strain-default", help="dataset directory")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
-    ap.add_argument("--drives-dir", default="data/drives-default",
-                    help="drive dataset for the drive-level evaluation ('none': skip it)")
+    ap.add_argument("--drives-dir", default="data/drives-heldout",
+                    help="drive dataset for the drive-level evaluation ('none': skip it); the fitting "
+                         "drives are <dir>/../drives-train, the mismatch drives <dir>-mismatch")
     ap.add_argument("--out", default="runs", help="root of runs/main and runs/latest")
     ap.add_argument("--tracking-uri", default=None,
                     help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)")
@@ -62,13 +92,16 @@ def main(argv=None) -> int:
         _run([py, "scripts/generate.py", f"out_dir={data}", "progress=false",
               f"mlflow.tracking_uri={uri}", *args.generate])
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
-    mismatch = None if drives is None else drives.with_name(drives.name + "-mismatch")
-    if drives is not None and not (drives / "manifest.json").exists():  # 30-minute drives
-        _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={drives}",
-              "drive.duration_s=1800", "progress=false", f"mlflow.tracking_uri={uri}"])
-    if mismatch is not None and not (mismatch / "manifest.json").exists():
-        _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={mismatch}",
-              *MISMATCH, "progress=false", f"mlflow.tracking_uri={uri}"])
+    if drives is not None:
+        train_levels, heldout = wear_split()
+        fit = drives.with_name("drives-train")
+        mismatch = drives.with_name(drives.name + "-mismatch")
+        for out, overrides in ((fit, (*DRIVES_TRAIN, _levels(train_levels))),
+                               (drives, (*DRIVES_HELDOUT, _levels(heldout))),
+                               (mismatch, (*MISMATCH, _levels(heldout)))):
+            if not (out / "manifest.json").exists():
+                _run([py, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={out}",
+                      *overrides, "progress=false", f"mlflow.tracking_uri={uri}"])
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
@@ -82,7 +115,8 @@ def main(argv=None) -> int:
     _run([py, "scripts/evaluate.py", f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
           f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
-          *([f"drives.path={drives}", f"drives.robustness_path={mismatch}"] if drives is not None else [])])
+          *([f"drives.path={drives}", f"drives.train_path={fit}", f"drives.robustness_path={mismatch}"]
+            if drives is not None else [])])
     print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
     print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
     print(f"run directories: {base}")

@@ -1,9 +1,11 @@
 """Export of the drive model: ``drive.onnx`` (+ card) and a sample of held-out drives.
 
-The drive graph is the per-trace CNN followed by the calibrated fusion
-(:class:`learn.models.drive.DriveGraph`): all traces of one drive in, tread depth [mm] and its
-standard deviation [mm] out. Its card states the calibration (variance scale, tyre-level error),
-the drive-level held-out metrics and the validity range (the training spread of the tyres).
+The drive graph is the per-trace CNN followed by the drive estimator that the evaluation chose
+on validation tyres (``estimator`` in ``drive/fusion.json``: the learned mean pooling or the
+calibrated fusion; :class:`learn.models.drive.DriveGraph`): all traces of one drive in, tread
+depth [mm] and its standard deviation [mm] out. Its card states the estimator and its
+calibration, the drive-level held-out metrics and the validity range (the spread of the tyres
+the estimator was fitted on).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import torch
 from ..dataset.reader import open_dataset
 from ..experiment.splits import wear_levels_mm
 from ..io import atomic_write, read_json
-from ..models.artifacts import load_cnn
+from ..models.artifacts import load_cnn, load_mean_pool
 from ..models.drive import DriveFusion, DriveGraph
 from ..targets import INPUT_NAMES, UNITS
 from .card import CARD_FORMAT, ONNX_OPSET, angle_grid, file_entry, write_card
@@ -29,8 +31,11 @@ def export_drive(drive_dir, out_dir, *, seed: int = 0, n_sample: int = 4, tolera
     """Write ``drive.onnx``, ``drive.card.json`` and ``heldout_drives_sample.npz`` into ``out_dir``."""
     drive_dir, out_dir = Path(drive_dir), Path(out_dir)
     meta = read_json(drive_dir / "fusion.json")
-    fusion = DriveFusion(meta["variance_scale"], meta["tyre_std_mm"], meta["min_std_mm"])
-    graph = DriveGraph(load_cnn(meta["cnn"]), fusion).eval()
+    fusion = DriveFusion(meta["variance_scale"], meta["tyre_std_mm"], meta["min_std_mm"],
+                         meta.get("offset_mm", 0.0), meta.get("slope", 1.0))
+    estimator = meta.get("estimator", "fusion")
+    pooling = fusion if estimator == "fusion" else load_mean_pool(drive_dir / "mean_pool.pt")
+    graph = DriveGraph(load_cnn(meta["cnn"]), pooling).eval()
     path = export_drive_onnx(graph, out_dir / "drive.onnx")
     ds = open_dataset(meta["dataset"])
     report = read_json(drive_dir.parent / "report.json")
@@ -52,9 +57,10 @@ def export_drive(drive_dir, out_dir, *, seed: int = 0, n_sample: int = 4, tolera
                  speed_kmh=lab["speed_kmh"].to_numpy(np.float32)[pick],
                  drive_id=lab["drive_id"].to_numpy()[pick], time_s=lab["time_s"].to_numpy(np.float32)[pick],
                  tread_depth_mm=lab["tread_depth_mm"].to_numpy(np.float32)[pick])
+    fit_lab = open_dataset(meta.get("fit_dataset", meta["dataset"])).labels
     tyre_cols = [c for c in ("k_w_N_m2", "k_v_N_m2", "E_Pa", "k_x_N_m2", "unitire_n", "unitire_lambda",
-                             "unitire_skew", "sensor_gain", "sensor_offset_ue", "pressure_kPa", "speed_kmh")
-                 if c in lab.columns]
+                             "unitire_skew", "sensor_gain", "sensor_offset_ue", "load_N", "pressure_kPa",
+                             "speed_kmh", "slip_ratio") if c in fit_lab.columns]
     card = {"model": "drive", "format": CARD_FORMAT, "kind": "drive",
             "files": {"onnx": file_entry(path, {"max_abs_diff_tread_depth_mm": parity})},
             "inputs": [{"name": n, "shape": ["n_traces", graph.cnn.n_angles] if n == "strain" else ["n_traces"],
@@ -63,8 +69,10 @@ def export_drive(drive_dir, out_dir, *, seed: int = 0, n_sample: int = 4, tolera
             "outputs": [{"name": "tread_depth_mm", "shape": [1], "unit": "mm"},
                         {"name": "tread_depth_std_mm", "shape": [1], "unit": "mm",
                          "meaning": "standard deviation incl. the tyre-level error; 90 % interval = +-1.645 std"}],
-            "fusion": fusion.as_dict(), "drives_metrics": report.get("drives"),
-            "validity_range": {c: [float(lab[c].min()), float(lab[c].max())] for c in tyre_cols},
+            "estimator": estimator, "fusion": fusion.as_dict(),
+            **({"learned": pooling.as_dict()} if estimator != "fusion" else {}),
+            "drives_metrics": report.get("drives"),
+            "validity_range": {c: [float(fit_lab[c].min()), float(fit_lab[c].max())] for c in tyre_cols},
             "torch_version": torch.__version__, "onnx_opset": ONNX_OPSET, "source": meta}
     write_card(out_dir / "drive.card.json", card)
     return {"file": str(path), "card": str(out_dir / "drive.card.json"), "sample": str(sample), "parity_mm": parity}

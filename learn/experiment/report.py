@@ -140,6 +140,17 @@ def write_report(report: dict, out_dir, notes: str = "") -> tuple[Path, Path]:
                f"(default {d['duration_s']:g} s), coverage of the 90 % intervals at the default duration, and "
                "the drive-level information bound (Cramér-Rao, tyre nuisances shared by the drive). "
                "Figures: `drive_rmse_vs_duration.png`, `drive_calibration.png`.", "", drive_table(d), ""]
+        if "estimator" in d:
+            val = ", ".join(f"{k} {_fmt(v)}" for k, v in d.get("validation_rmse_mm", {}).items())
+            md += [f"Estimator in the headline figures and in `drive.onnx`: **{d['estimator']}**, chosen by the "
+                   f"RMSE on {d.get('n_val_tyres')} validation tyres at the training levels ({val} mm); "
+                   f"fitted on {d.get('n_fit_tyres')} other tyres.", ""]
+        rob = d.get("robustness")
+        if rob:
+            per = "; ".join(f"{k}: RMSE {_fmt(v['tread_depth_rmse_mm'])} mm, bias {_fmt(v['tread_depth_bias_mm'])} mm, "
+                            f"coverage {_fmt(v['coverage_90'], 2)}" for k, v in rob.get("by_model", {}).items())
+            md += [f"Model mismatch ({rob['n_drives']} drives of held-out tyres outside the training spread, "
+                   f"{d['duration_s']:g} s): {per}.", ""]
     if notes:
         md += ["## Notes", "", notes, ""]
     md += ["## Breakdowns", ""]

@@ -99,16 +99,18 @@ class TrainConfig(_Common):
 class DrivesConfig:
     """``drives``: drive-level evaluation (``learn/experiment/drives.py``); ``path`` null: off."""
 
-    path: str | None = None     # drive dataset directory
+    path: str | None = None     # drive dataset to evaluate on (its tyres at the held-out levels)
+    train_path: str | None = None  # drives to fit the drive estimators on (training levels); null: path
     model: str = "cnn_nll"      # the evaluated CNN with a Gaussian-NLL head
     duration_s: float = 600.0   # default drive length of the report [s]
-    drive_set_steps: int = 1500  # optimiser steps of the learned drive model
+    val_fraction: float = 0.2   # share of the fitting tyres that calibrate the intervals [-]
     robustness_path: str | None = None  # drives of tyres outside the training spread (mismatch)
 
     def __post_init__(self):
         if self.duration_s not in (60, 300, 600, 1800):
             raise ConfigError(f"drives.duration_s must be one of 60, 300, 600, 1800 s, got {self.duration_s}")
-        integer(self.drive_set_steps, "drives.drive_set_steps", 1, 10**6)
+        if not 0.05 <= self.val_fraction <= 0.5:
+            raise ConfigError(f"drives.val_fraction must be in [0.05, 0.5], got {self.val_fraction}")
 
 
 @dataclass

@@ -104,7 +104,7 @@ class JobDir(_Layout):
 
     def write_runs(self, evaluate_dir, train_dirs: dict, dataset, drive_dir=None) -> Path:
         """``runs.json``: the evaluation dir, each model's run dir and model file, the dataset,
-        and the drive estimators' directory (``drive/fusion.json``, ``drive/drive_set.pt``)."""
+        and the drive estimators' directory (``drive/fusion.json``, ``drive/mean_pool.pt``)."""
         dirs = {n: RunDir(Path(d).resolve()) for n, d in train_dirs.items()}
         return write_json(self.runs, {
             "evaluate_dir": str(Path(evaluate_dir).resolve()),
@@ -158,6 +158,19 @@ def load_cnn(path):
     net = StrainCNN(**blob["net_config"])
     net.load_state_dict(blob["state_dict"])
     return net.eval()
+
+
+def load_mean_pool(path):
+    """Rebuild a :class:`learn.models.drive.DriveMeanPool` from ``drive/mean_pool.pt``."""
+    import torch
+
+    from .drive import DriveMeanPool
+
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    pool = DriveMeanPool(int(blob["n_embed"]))
+    pool.load_state_dict(blob["state_dict"])
+    pool.ridge_alpha = float(blob.get("ridge_alpha", float("nan")))
+    return pool.eval()
 
 
 def predict_cnn(net, dataset, indices, batch_size: int = 1024, progress: bool = True):

@@ -172,6 +172,15 @@ class StrainCNN(nn.Module):
         """Physical inputs -> per-trace embedding (B, hidden) (the drive model's input)."""
         return self.hidden(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
 
+    def embed_and_predict(self, strain, pressure_kPa, speed_kmh):
+        """Physical inputs -> (embedding (B, hidden), means (B, 2), stds (B, 2) or None) in one pass."""
+        h = self.hidden(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
+        out = self.out(self.drop(h))
+        mu = out[:, :len(TARGETS)] * self.target_std + self.target_mean
+        if not self.gaussian_nll:
+            return h, mu, None
+        return h, mu, torch.exp(0.5 * out[:, len(TARGETS):].clamp(-12.0, 6.0)) * self.target_std
+
     def forward_scaled(self, x, s):
         """Standardised inputs -> (standardised means (B, 2), log-variances (B, 2) or None)."""
         out = self.out(self.drop(self.hidden(x, s)))

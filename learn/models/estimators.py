@@ -6,7 +6,7 @@ can store it without pickle) whose ``fit(X, y)`` takes the feature frame of
 :data:`learn.cnn.TARGETS` order:
 
 - :func:`ridge`: standardise -> degree-``degree`` polynomial features -> ridge regression.
-- :func:`gpr`: standardise -> Gaussian-process regression (constant * ARD-RBF + white kernel),
+- :func:`gpr`: standardise -> Gaussian-process regression (constant * isotropic RBF + white kernel),
   one GP per target, with a predictive standard deviation (:func:`predict_with_std`).
 - :func:`svr`: standardise -> one RBF support-vector regression per target.
 - :func:`gbt`: histogram gradient-boosted trees, one per target.
@@ -58,12 +58,16 @@ def ridge(alpha: float = 1.0, degree: int = 2):
 
 def gpr(length_scale: float = 3.0, noise_level: float = 0.01, n_restarts_optimizer: int = 0,
         seed: int = 0):
-    """One GP per target: kernel C * RBF(ARD, initial ``length_scale``) + White(``noise_level``),
-    hyper-parameters by marginal likelihood (``n_restarts_optimizer`` extra starts)."""
+    """One GP per target: kernel C * RBF(isotropic, initial ``length_scale``) + White(``noise_level``)
+    on standardised features, hyper-parameters by marginal likelihood (``n_restarts_optimizer``
+    extra starts). The length scale is bounded below by 0.5 standard deviations: below that the
+    optimiser can settle on a GP that treats every training trace as unrelated to its
+    neighbours (length scale at the bound, the tread depth explained as noise), which predicts
+    the training mean everywhere."""
     _positive("length_scale", length_scale)
     _positive("noise_level", noise_level)
     _positive("n_restarts_optimizer", n_restarts_optimizer, inclusive=True)
-    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(length_scale, (1e-2, 1e3))
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(length_scale, (0.5, 1e3))
               + WhiteKernel(noise_level, (1e-6, 1.0)))
     gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True,
                                   n_restarts_optimizer=int(n_restarts_optimizer), random_state=seed)

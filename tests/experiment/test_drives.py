@@ -39,7 +39,7 @@ def evaluated(drives, tiny, tmp_path_factory):
     latest = tmp / "latest"
     cfg = _cfg("evaluate", tiny, tmp, [f"run_dirs=[{run}]", f"latest_dir={latest}", f"drives.path={drives}",
                                        "drives.model=cnn_nll", "drives.duration_s=300",
-                                       "drives.drive_set_steps=30", "logger=none"], run_name="evaluate")
+                                       "logger=none"], run_name="evaluate")
     with open_dict(cfg):
         cfg.hydra = None
     cfg.paths.output_dir = str(tmp / "evaluate")
@@ -73,7 +73,15 @@ def test_report_has_the_drives_section(evaluated, drives):
 def test_no_heldout_drive_reaches_calibration(evaluated, drives):
     _, latest, _ = evaluated
     fusion = json.loads((latest.parent / "evaluate" / "drive" / "fusion.json").read_text())
-    assert fusion["variance_scale"] > 0 and fusion["tyre_std_mm"] >= 0
+    assert fusion["variance_scale"] > 0 and fusion["tyre_std_mm"] >= 0 and fusion["slope"] > 0
+    report = json.loads((latest / "report.json").read_text())
+    d = report["drives"]
+    labels = pd.read_parquet(drives / "labels.parquet")
+    held = {round(x, 3) for v in report["heldout"].values() for x in v}
+    fit_tyres = labels[~labels["wear_mm"].round(3).isin(held)]["tyre_id"].nunique()
+    assert d["n_fit_tyres"] + d["n_val_tyres"] == fit_tyres  # exactly the training-level tyres
+    assert d["estimator"] in ("fusion", "learned")
+    assert d["validation_rmse_mm"][d["estimator"]] == min(d["validation_rmse_mm"].values())
     runs = json.loads((latest / "runs.json").read_text())
     assert Path(runs["drive_dir"]).name == "drive"
 

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from learn.models.drive import Z90, DriveFusion, DriveGraph, DriveSetNet, fuse
+from learn.models.drive import Z90, DriveFusion, DriveGraph, fit_mean_pool, fuse, sub_drive_means
 
 
-def _drives(rng, n_drives=1000, n_traces=100, tau=0.15, c=2.0):
-    """Per-trace estimates of the module's error model: m = t + b_tyre + e, e ~ N(0, c s^2)."""
+def _drives(rng, n_drives=1000, n_traces=100, tau=0.15, c=2.0, offset=0.0, slope=1.0):
+    """Per-trace estimates of the module's error model: m = a + b (t + u_tyre) + e, e ~ N(0, c s^2)."""
     truth = rng.uniform(4.0, 10.0, n_drives)
     bias = rng.normal(0.0, tau, n_drives)
     s = rng.uniform(0.3, 1.5, (n_drives, n_traces))
-    m = truth[:, None] + bias[:, None] + rng.standard_normal(s.shape) * np.sqrt(c) * s
+    m = offset + slope * (truth[:, None] + bias[:, None]) + rng.standard_normal(s.shape) * np.sqrt(c) * s
     ids = np.repeat(np.arange(n_drives), n_traces)
     return m.ravel(), s.ravel(), np.repeat(truth, n_traces), ids
 
@@ -37,6 +37,23 @@ def test_fusion_recovers_the_error_model_and_covers_90_percent():
     assert 0.86 <= inside.mean() <= 0.94
     # the tyre term keeps the interval from shrinking to the statistical error alone
     assert per["tread_depth_std_mm"].min() >= fusion.tyre_std_mm
+
+
+def test_fusion_undoes_the_shrinkage_of_per_trace_estimates():
+    """Estimates shrunk towards the middle (m = 2 + 0.7 t): the fitted line is inverted, so the
+    fused drives are unbiased at every depth and their intervals still cover 90 %."""
+    fusion = DriveFusion(min_std_mm=0.0).fit(*_drives(np.random.default_rng(4), offset=2.0, slope=0.7))
+    assert fusion.slope == pytest.approx(0.7, rel=0.03) and fusion.offset_mm == pytest.approx(2.0, abs=0.2)
+    assert fusion.tyre_std_mm == pytest.approx(0.15, rel=0.25)
+    m, s, t, ids = _drives(np.random.default_rng(5), offset=2.0, slope=0.7)
+    per = fusion.predict(m, s, ids)
+    truth = t[::100]
+    err = per["tread_depth_mm"].to_numpy() - truth
+    deep, shallow = truth > 8.5, truth < 5.5
+    assert abs(err[deep].mean()) < 0.05 and abs(err[shallow].mean()) < 0.05
+    assert 0.86 <= ((truth >= per["tread_depth_lo_mm"]) & (truth <= per["tread_depth_hi_mm"])).mean() <= 0.94
+    naive = fuse(m, s**2, ids)["mean"].to_numpy() - truth
+    assert naive[deep].mean() < -0.3 < 0.3 < naive[shallow].mean()  # what the line removes
 
 
 def test_without_the_tyre_term_the_interval_lies():
@@ -72,25 +89,63 @@ def test_drive_graph_equals_the_fusion():
     strain = np.zeros((50, 8), np.float32)
     strain[:, 0] = rng.uniform(5, 7, 50)
     strain[:, 1] = rng.uniform(0.2, 1.0, 50)
-    fusion = DriveFusion(variance_scale=1.7, tyre_std_mm=0.12)
+    fusion = DriveFusion(variance_scale=1.7, tyre_std_mm=0.12, offset_mm=1.5, slope=0.8)
     ref = fusion.predict(strain[:, 0], strain[:, 1], np.zeros(50))
     m, sd = DriveGraph(_FakeCNN(), fusion)(torch.from_numpy(strain), torch.zeros(50), torch.zeros(50))
     assert float(m[0]) == pytest.approx(ref["tread_depth_mm"][0], rel=1e-5)
     assert float(sd[0]) == pytest.approx(ref["tread_depth_std_mm"][0], rel=1e-5)
 
 
-def test_drive_set_net_is_permutation_invariant_and_masks_padding():
-    torch.manual_seed(0)
-    net = DriveSetNet(4, hidden=16).eval()
-    x = torch.randn(1, 30, 4)
-    a = net(x)
-    b = net(x[:, torch.randperm(30)])
-    assert torch.allclose(a[0], b[0], atol=1e-5) and torch.allclose(a[1], b[1], atol=1e-5)
-    padded = torch.cat([x, torch.randn(1, 10, 4) * 100], dim=1)
-    mask = torch.zeros(1, 40, dtype=torch.bool)
-    mask[:, :30] = True
-    c = net(padded, mask)
-    assert torch.allclose(a[0], c[0], atol=1e-5)
+def _embedded_drives(rng, n_tyres=300, n_traces=60, n_embed=6, noise=0.5, tyre_sd=0.05):
+    """Embeddings whose drive mean is linear in the truth: e = t w + g_tyre + noise; the linear
+    pooled head can recover t to about tyre_sd / |w| per tyre plus noise / sqrt(n)."""
+    w = rng.normal(size=n_embed)
+    truth = rng.uniform(4.0, 10.0, n_tyres)
+    g = rng.normal(0.0, tyre_sd, (n_tyres, n_embed))
+    e = truth[:, None, None] * w + g[:, None, :] + noise * rng.standard_normal((n_tyres, n_traces, n_embed))
+    ids = np.repeat(np.arange(n_tyres), n_traces)
+    return e.reshape(-1, n_embed).astype(np.float32), np.repeat(truth, n_traces), ids
+
+
+def test_sub_drive_means_are_means_of_the_drive_traces():
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=(50, 3))
+    ids = np.repeat([3, 8], 25)
+    means, who, n = sub_drive_means(e, ids, rng=rng, n_sub=3, min_traces=5)
+    full = (n == 25)
+    assert set(who[full]) == {3, 8}
+    assert np.allclose(means[full & (who == 3)][0], e[:25].mean(0))
+    assert n.min() >= 5 and n.max() == 25
+
+
+def test_mean_pool_recovers_a_linear_truth_and_covers_90_percent():
+    e, t, ids = _embedded_drives(np.random.default_rng(1))
+    val = ids >= 240  # the last 60 tyres calibrate the interval
+    pool = fit_mean_pool(e, t, ids, ids, val, seed=0)
+    e2, t2, ids2 = _embedded_drives(np.random.default_rng(1))  # same w: same embedding
+    with torch.no_grad():
+        m, sd = pool(torch.from_numpy(e2).reshape(300, 60, -1))
+    err = m.numpy() - t2[::60]
+    assert np.sqrt(np.mean(err**2)) < 0.1
+    assert 0.85 <= np.mean(np.abs(err) <= Z90 * sd.numpy()) <= 0.97
+    # longer drives: a narrower interval, never below the tyre term
+    with torch.no_grad():
+        _, sd_short = pool(torch.from_numpy(e2).reshape(300, 60, -1)[:, :10])
+    assert (sd_short > sd).all() and (sd >= torch.sqrt(pool.tyre_var_mm2)).all()
+
+
+def test_mean_pool_is_permutation_invariant_and_masks_padding():
+    e, t, ids = _embedded_drives(np.random.default_rng(2), n_tyres=40)
+    pool = fit_mean_pool(e, t, ids, ids, ids >= 30, seed=0)
+    x = torch.from_numpy(e[:60]).unsqueeze(0)
+    a = pool(x)
+    b = pool(x[:, torch.randperm(60)])
+    assert torch.allclose(a[0], b[0], atol=1e-4) and torch.allclose(a[1], b[1])
+    padded = torch.cat([x, 100 * torch.randn(1, 10, x.shape[-1])], dim=1)
+    mask = torch.zeros(1, 70, dtype=torch.bool)
+    mask[:, :60] = True
+    c = pool(padded, mask)
+    assert torch.allclose(a[0], c[0], atol=1e-4) and torch.allclose(a[1], c[1])
 
 
 def test_drive_graph_exports_to_onnx_with_a_dynamic_trace_count(tmp_path):
@@ -111,3 +166,24 @@ def test_drive_graph_exports_to_onnx_with_a_dynamic_trace_count(tmp_path):
             ref = graph(*x)
         assert got[0].shape == (1,) and np.allclose(got[0], ref[0].numpy(), atol=1e-4)
         assert np.allclose(got[1], ref[1].numpy(), atol=1e-4)
+
+
+def test_learned_drive_graph_exports_to_onnx(tmp_path):
+    import onnxruntime as ort
+
+    from learn.deploy.export import export_drive_onnx
+    from learn.models.cnn import StrainCNN
+
+    torch.manual_seed(0)
+    net = StrainCNN(n_angles=256, channels=(4, 8), hidden=16, gaussian_nll=True).eval()
+    rng = np.random.default_rng(0)
+    e, t, ids = _embedded_drives(rng, n_tyres=40, n_embed=16)
+    graph = DriveGraph(net, fit_mean_pool(e, t, ids, ids, ids >= 30, seed=0)).eval()
+    path = export_drive_onnx(graph, tmp_path / "drive.onnx")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    for n in (1, 50):
+        x = (1e-3 * torch.randn(n, 256), torch.full((n,), 230.0), torch.full((n,), 60.0))
+        got = sess.run(None, {"strain": x[0].numpy(), "pressure_kPa": x[1].numpy(), "speed_kmh": x[2].numpy()})
+        with torch.no_grad():
+            ref = graph(*x)
+        assert np.allclose(got[0], ref[0].numpy(), atol=1e-3) and np.allclose(got[1], ref[1].numpy(), atol=1e-4)

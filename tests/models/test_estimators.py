@@ -58,3 +58,19 @@ def test_family_learns_and_roundtrips(name, tmp_path):
 def test_bad_hyperparameters(factory, kwargs, match):
     with pytest.raises(ValueError, match=match):
         factory(**kwargs)
+
+
+def test_gpr_finds_a_weak_signal_in_many_noisy_features():
+    """Tread depth from one trace is a weak signal spread over ~20 correlated features: the GP must
+    not settle on a short length scale that explains it as noise and predicts ~the mean (this
+    seed does so with a lower length-scale bound of 0.01: R^2 -0.01 instead of 0.18)."""
+    rng = np.random.default_rng(11)
+    X = rng.standard_normal((900, 23))
+    X[:, 12:] = X[:, :11] + 0.3 * rng.standard_normal((900, 11))
+    signal = X @ rng.normal(size=23)
+    y = np.stack([8.0 + 0.5 * signal / signal.std() + rng.normal(0, 1.0, 900), 4000 + 800 * X[:, 2]], 1)
+    X = pd.DataFrame(np.c_[X, np.zeros((900, len(COLS) - 23))], columns=COLS)
+    est = models.gpr().fit(X.iloc[:600], y[:600])
+    mean, _ = models.predict_with_std(est, X.iloc[600:])
+    r2 = 1 - np.mean((mean[:, 0] - y[600:, 0]) ** 2) / np.var(y[600:, 0])
+    assert r2 > 0.1, r2
