@@ -35,9 +35,9 @@ def _write_drives(out: Path, frame) -> int:
     with atomic_write(out) as tmp:
         frame.to_csv(tmp, index=False, float_format="%.6g")
     print(f"{len(frame)} drive(s) -> {out} (drive model, 90 % intervals)")
-    for _, row in frame.head(10).iterrows():
-        print(f"  drive {row['drive_id']}: tread depth {row['tread_depth_mm']:.2f} mm "
-              f"[{row['tread_depth_lo_mm']:.2f}, {row['tread_depth_hi_mm']:.2f}] from {row['n_traces']} traces")
+    for row in frame.head(10).itertuples(index=False):  # itertuples keeps each column's dtype
+        print(f"  drive {row.drive_id}: tread depth {row.tread_depth_mm:.2f} mm "
+              f"[{row.tread_depth_lo_mm:.2f}, {row.tread_depth_hi_mm:.2f}] from {row.n_traces} traces")
     return 0
 
 

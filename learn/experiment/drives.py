@@ -40,9 +40,12 @@ def drive_metrics(per_drive: pd.DataFrame) -> dict:
     err = per_drive["tread_depth_mm"] - per_drive["true_tread_depth_mm"]
     inside = (per_drive["true_tread_depth_mm"] >= per_drive["tread_depth_lo_mm"]) & \
              (per_drive["true_tread_depth_mm"] <= per_drive["tread_depth_hi_mm"])
-    return {"n_drives": int(len(per_drive)), "tread_depth_rmse_mm": float(np.sqrt(np.mean(err**2))),
-            "tread_depth_bias_mm": float(err.mean()), "coverage_90": float(inside.mean()),
-            "interval_width_90_mm": float((per_drive["tread_depth_hi_mm"] - per_drive["tread_depth_lo_mm"]).mean())}
+    out = {"n_drives": int(len(per_drive)), "tread_depth_rmse_mm": float(np.sqrt(np.mean(err**2))),
+           "tread_depth_bias_mm": float(err.mean()), "coverage_90": float(inside.mean()),
+           "interval_width_90_mm": float((per_drive["tread_depth_hi_mm"] - per_drive["tread_depth_lo_mm"]).mean())}
+    if "range_ratio" in per_drive:  # share of drives inside the calibrated range (learned pooling)
+        out["in_range_fraction"] = float((per_drive["range_ratio"] <= 1.0).mean())
+    return out
 
 
 def _prefix(labels: pd.DataFrame, rows: np.ndarray, duration_s: float) -> np.ndarray:
@@ -91,9 +94,12 @@ class _Outputs:
         else:
             pooled = pd.DataFrame(self.embed[ix]).groupby(drive, sort=True)
             means, n = pooled.mean(), pooled.size().to_numpy()
+            pooled_t = torch.tensor(means.to_numpy(np.float32))
             with torch.no_grad():
-                m, sd = estimator.head(torch.tensor(means.to_numpy(np.float32)), torch.tensor(n.astype(np.float32)))
+                m, sd = estimator.head(pooled_t, torch.tensor(n.astype(np.float32)))
+                ratio = estimator.range_ratio(pooled_t).numpy()
             frame = interval_frame(means.index, m.numpy(), sd.numpy(), n)
+            frame["range_ratio"] = ratio
         truth = pd.Series(self.labels["tread_depth_mm"].to_numpy()[rows]).groupby(drive).first()
         frame["true_tread_depth_mm"] = truth.loc[frame["drive_id"]].to_numpy()
         return frame
@@ -184,11 +190,10 @@ def evaluate_robustness(ds, net, fitted: dict, heldout_levels_mm: dict, duration
     if len(rows) == 0:
         raise ValueError(f"{ds.path} has no drive at the held-out levels {held} mm")
     out = _Outputs(net, ds, rows)
-    keys = ("n_drives", "tread_depth_rmse_mm", "coverage_90", "tread_depth_bias_mm", "interval_width_90_mm")
     by_model = {name: drive_metrics(out.estimate(name, fitted[name], rows)) for name in ESTIMATORS}
-    return {k: by_model[fitted["estimator"]][k] for k in keys} | {
+    return by_model[fitted["estimator"]] | {
         "estimator": fitted["estimator"], "dataset": str(ds.path),
-        "by_model": {m: {k: v[k] for k in keys[1:]} for m, v in by_model.items()}}
+        "by_model": {m: {k: x for k, x in v.items() if k != "n_drives"} for m, v in by_model.items()}}
 
 
 def run_drive_evaluation(dcfg, model_files: dict, report: dict, out_dir, *, seed: int = 0) -> dict:

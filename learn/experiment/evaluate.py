@@ -29,19 +29,15 @@ __all__ = ["evaluate", "SHORTFALL_NOTES"]
 
 #: Where the models fall short and why (goes into report.md).
 SHORTFALL_NOTES = """\
-- In the paper's model wear acts on the liner strain mainly through the longitudinal stress
-  (the bristle moment of Eq. 57), so traces near zero slip (|kappa| < 0.005, `cruising`) carry
-  almost no wear information: the tread-depth error of every model is largest in the central
-  slip-ratio bin (see the breakdowns). A vehicle would average over a drive or use traces under
-  traction / braking.
-- `scripts/wear_information.py` bounds what any estimator can do with one trace of the default
-  data (Cramér-Rao, linearised physics, the dataset's nuisance spreads as priors): about
-  0.1-0.35 mm under traction or braking (|kappa| >= 0.005), 0.5-1.5 mm for |kappa| <= 0.003.
-  With 30 % of the traces cruising, a per-trace RMSE of 0.3 mm over all slip ratios is out of
-  reach on this data; the models are still 2-5x above the bound under slip.
+- One trace is a weak reading of wear: `scripts/wear_information.py` bounds what any estimator
+  can do with one trace of the default data (Cramér-Rao, linearised physics at 4.5 kN, 240 kPa,
+  70 km/h, 3 mm wear, the dataset's nuisance spreads as priors): 0.06-0.11 mm under braking
+  (kappa <= -0.01), 0.12-0.28 mm under traction, about 0.2 mm near free rolling. Compare the
+  breakdowns by slip ratio below with it: an estimator far above the bound is limited by its
+  data or capacity, not by the information in the traces (docs/learning.md).
 - The 1 % RMS gain error of the gauge scales the whole trace like a load change, and the
-  tyre-to-tyre stiffness spread (5-10 %) changes the footprint like wear does; both limit the
-  load and wear accuracy of single traces.
+  tyre-to-tyre stiffness spread (5-10 %) and footprint shape change the trace like wear does;
+  one trace cannot separate them, the many revolutions of a drive can (see "Drives").
 - `extrapolation` (6.0 mm, beyond every training level) is systematically biased towards the
   training range for the tree model (trees cannot extrapolate) and less so for the others.
 """

@@ -148,7 +148,9 @@ def write_report(report: dict, out_dir, notes: str = "") -> tuple[Path, Path]:
         rob = d.get("robustness")
         if rob:
             per = "; ".join(f"{k}: RMSE {_fmt(v['tread_depth_rmse_mm'])} mm, bias {_fmt(v['tread_depth_bias_mm'])} mm, "
-                            f"coverage {_fmt(v['coverage_90'], 2)}" for k, v in rob.get("by_model", {}).items())
+                            f"coverage {_fmt(v['coverage_90'], 2)}"
+                            + (f", {_fmt(v['in_range_fraction'], 2)} of the drives inside the calibrated range"
+                               if "in_range_fraction" in v else "") for k, v in rob.get("by_model", {}).items())
             md += [f"Model mismatch ({rob['n_drives']} drives of held-out tyres outside the training spread, "
                    f"{d['duration_s']:g} s): {per}.", ""]
     if notes:

@@ -26,7 +26,9 @@ tyres (:func:`fit_mean_pool`). Pooling first lets the head see what one trace ca
 nuisances act the same way on every revolution while the operating conditions vary, so the mean
 embedding separates them from wear far better than the mean of per-trace estimates. Its standard
 deviation is sqrt(tau^2 + a / n) for a drive of n traces, with tau [mm] and a [mm^2] fitted on
-validation tyres.
+validation tyres. A drive whose mean embedding lies farther from the fitting drives' (Mahalanobis)
+than 99 % of the validation drives is outside the range that calibration holds for: its standard
+deviation is multiplied by that distance ratio, so that its interval widens rather than lies.
 
 :class:`DriveGraph` wraps either with the CNN into one exportable graph: all traces of a drive
 (dynamic count) with their pressure and speed in, tread depth and its standard deviation out.
@@ -161,6 +163,10 @@ class DriveMeanPool(nn.Module):
             self.register_buffer(name, torch.ones(size) if name == "embed_std" else torch.zeros(size))
         for name in ("intercept_mm", "tyre_var_mm2", "trace_var_mm2"):
             self.register_buffer(name, torch.tensor(0.0))
+        # The training range: Mahalanobis distance of a drive's standardised mean embedding from
+        # the fitting drives' (precision matrix) and its 99th percentile over validation drives.
+        self.register_buffer("range_precision", torch.zeros(n_embed, n_embed))
+        self.register_buffer("range_ref", torch.tensor(float("inf")))
         self.ridge_alpha = float("nan")
 
     def forward(self, embed, mask=None):
@@ -176,13 +182,26 @@ class DriveMeanPool(nn.Module):
     predict_mm = forward
 
     def head(self, pooled, n):
-        """Mean embeddings (D, E) of drives of n (D,) traces -> (tread depth [mm], its std [mm])."""
-        mean = ((pooled - self.embed_mean) / self.embed_std) @ self.coef + self.intercept_mm
-        return mean, torch.sqrt(self.tyre_var_mm2 + self.trace_var_mm2 / n)
+        """Mean embeddings (D, E) of drives of n (D,) traces -> (tread depth [mm], its std [mm]).
+
+        Outside the training range (``range_ratio`` > 1) the standard deviation is multiplied by
+        the ratio: the calibration of tau and a holds only inside it (a conservative choice, not
+        a fitted widening)."""
+        z = (pooled - self.embed_mean) / self.embed_std
+        sd = torch.sqrt(self.tyre_var_mm2 + self.trace_var_mm2 / n)
+        return z @ self.coef + self.intercept_mm, sd * torch.clamp(self._ratio(z), min=1.0)
+
+    def _ratio(self, z):
+        return torch.sqrt(((z @ self.range_precision) * z).sum(dim=-1).clamp(min=0.0)) / self.range_ref
+
+    def range_ratio(self, pooled):
+        """Distance of mean embeddings (D, E) from the fitting drives over its validation 99th
+        percentile (D,) [-]: above 1 a drive lies outside the range the interval is calibrated on."""
+        return self._ratio((pooled - self.embed_mean) / self.embed_std)
 
     def as_dict(self) -> dict:
         return {"ridge_alpha": self.ridge_alpha, "tyre_std_mm": math.sqrt(float(self.tyre_var_mm2)),
-                "trace_std_mm": math.sqrt(float(self.trace_var_mm2))}
+                "trace_std_mm": math.sqrt(float(self.trace_var_mm2)), "range_ref": float(self.range_ref)}
 
 
 def fit_mean_pool(embed, truth, drive_ids, tyre_ids, val, *, seed: int,
@@ -192,9 +211,12 @@ def fit_mean_pool(embed, truth, drive_ids, tyre_ids, val, *, seed: int,
     The ridge head is fitted on the drives of the tyres where ``val`` is False (whole drives and
     random sub-drives), its alpha chosen by 5-fold cross-validation grouped by tyre; tau and a are
     fitted on the drives where ``val`` is True (non-negative least squares of the squared errors
-    of their sub-drive means on 1 and 1/n).
+    of their sub-drive means on 1 and 1/n). The training range is the Ledoit-Wolf covariance of
+    the fitting drives' whole-drive means, its reference distance the 99th percentile over the
+    validation drives (:meth:`DriveMeanPool.range_ratio`).
     """
     from scipy.optimize import nnls
+    from sklearn.covariance import LedoitWolf
     from sklearn.linear_model import Ridge
     from sklearn.model_selection import GroupKFold
 
@@ -202,7 +224,8 @@ def fit_mean_pool(embed, truth, drive_ids, tyre_ids, val, *, seed: int,
     truth, drive_ids, tyre_ids, val = (np.asarray(v) for v in (truth, drive_ids, tyre_ids, val))
     drive_truth = pd.Series(truth.astype(float)).groupby(drive_ids).first()
     drive_tyre = pd.Series(tyre_ids).groupby(drive_ids).first()
-    X, who, _ = sub_drive_means(embed[~val], drive_ids[~val], rng=rng, n_sub=n_sub)
+    X, who, n_fit = sub_drive_means(embed[~val], drive_ids[~val], rng=rng, n_sub=n_sub)
+    whole = n_fit == pd.Series(n_fit).groupby(who).transform("max").to_numpy()
     y, groups = drive_truth.loc[who].to_numpy(), drive_tyre.loc[who].to_numpy()
     mu, sd = X.mean(0), X.std(0) + 1e-9
     Z = (X - mu) / sd
@@ -222,6 +245,10 @@ def fit_mean_pool(embed, truth, drive_ids, tyre_ids, val, *, seed: int,
         (tau2, a), _ = nnls(np.c_[np.ones(len(n_v)), 1.0 / n_v], err2)
         pool.tyre_var_mm2.fill_(float(tau2))
         pool.trace_var_mm2.fill_(float(a))
+        precision = LedoitWolf(assume_centered=True).fit(Z[whole]).precision_
+        zv = (Xv[n_v == pd.Series(n_v).groupby(who_v).transform("max").to_numpy()] - mu) / sd
+        pool.range_precision.copy_(torch.from_numpy(precision.astype(np.float32)))
+        pool.range_ref.fill_(float(np.percentile(np.sqrt(np.einsum("ij,jk,ik->i", zv, precision, zv)), 99)))
     return pool.eval()
 
 

@@ -187,3 +187,25 @@ def test_learned_drive_graph_exports_to_onnx(tmp_path):
         with torch.no_grad():
             ref = graph(*x)
         assert np.allclose(got[0], ref[0].numpy(), atol=1e-3) and np.allclose(got[1], ref[1].numpy(), atol=1e-4)
+
+
+def test_drives_outside_the_training_range_get_wider_intervals():
+    """A drive whose embedding is shifted off the fitting distribution (a gauge or tyre the
+    training never saw) is flagged (range ratio > 1) and its interval widened by that ratio;
+    in-distribution drives stay inside the range about 99 % of the time."""
+    rng = np.random.default_rng(6)
+    e, t, ids = _embedded_drives(rng)
+    pool = fit_mean_pool(e, t, ids, ids, ids >= 240, seed=0)
+    inside, _, _ = _embedded_drives(np.random.default_rng(6))
+    x = torch.from_numpy(inside).reshape(300, 60, -1)
+    with torch.no_grad():
+        ratio = pool.range_ratio(x.mean(1))
+        m, sd = pool(x)
+        shifted = x + torch.from_numpy(rng.normal(0, 0.5, x.shape[-1]).astype(np.float32))
+        ratio_out = pool.range_ratio(shifted.mean(1))
+        _, sd_out = pool(shifted)
+    assert (ratio <= 1).float().mean() >= 0.95
+    assert (ratio_out > 1).all()
+    base = torch.sqrt(pool.tyre_var_mm2 + pool.trace_var_mm2 / 60)
+    assert torch.allclose(sd_out, base * ratio_out, rtol=1e-5)
+    assert torch.allclose(sd[ratio <= 1], base.expand(int((ratio <= 1).sum())), rtol=1e-5)
