@@ -249,11 +249,12 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
             spectra[idx], diag = _simulate_block(pb, cb, nm, load_grid)
             for k, v in diag.items():
                 out[k][idx] = v
-        # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi), one real product.
-        strain = np.empty((B, n_angles))
-        cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
-        for sl in blocks:
-            np.matmul(spectra[sl], cos_sin, out=strain[sl])
+    # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi), one real product. A
+    # large product: here threaded BLAS pays (the caller's limit applies, e.g. 1 thread per worker).
+    strain = np.empty((B, n_angles))
+    cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
+    for sl in blocks:
+        np.matmul(spectra[sl], cos_sin, out=strain[sl])
     phi_out = -np.pi + 2 * np.pi * np.arange(n_angles) / n_angles
     return SimulationResult(phi=phi_out, strain=strain, **out)
 
