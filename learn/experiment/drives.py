@@ -23,11 +23,12 @@ import pandas as pd
 import torch
 
 from ..dataset.information import dataset_drive_bound
-from ..models.drive import DriveFusion, DriveMeanPool, fit_mean_pool, interval_frame
+from ..models.artifacts import predict_cnn
+from ..models.drive import DriveFusion, DriveMeanPool, fit_mean_pool
 from .splits import wear_levels_mm
 
-__all__ = ["DURATIONS_S", "ESTIMATORS", "drive_metrics", "cnn_outputs", "evaluate_drives", "run_drive_evaluation",
-           "evaluate_robustness"]
+__all__ = ["DURATIONS_S", "ESTIMATORS", "drive_metrics", "fit_drive_estimators", "evaluate_drives",
+           "run_drive_evaluation", "evaluate_robustness"]
 
 #: Drive prefixes evaluated [s].
 DURATIONS_S = (60, 300, 600, 1800)
@@ -60,46 +61,22 @@ def _level_rows(labels: pd.DataFrame, levels_mm) -> np.ndarray:
     return np.flatnonzero(np.isin(lv, np.round(np.asarray(levels_mm, float), 3)))
 
 
-def cnn_outputs(net, ds, rows, batch: int = 4096):
-    """Per-trace tread depth [mm], its standard deviation [mm] and the trunk's embedding of
-    ``rows`` of a dataset, in one pass of the CNN."""
-    lab = ds.labels
-    p, v = lab["pressure_kPa"].to_numpy(np.float32), lab["speed_kmh"].to_numpy(np.float32)
-    out = []
-    net.eval()
-    with torch.no_grad():
-        for s in range(0, len(rows), batch):
-            b = np.asarray(rows[s:s + batch])
-            h, mu, sd = net.embed_and_predict(torch.from_numpy(np.array(ds.strain[b], np.float32)),
-                                              torch.from_numpy(p[b]), torch.from_numpy(v[b]))
-            out.append((mu[:, 0].numpy(), sd[:, 0].numpy(), h.numpy()))
-    if not out:
-        return np.empty(0), np.empty(0), np.empty((0, net.fuse2.out_features), np.float32)
-    return tuple(np.concatenate(x) for x in zip(*out, strict=True))
-
-
 class _Outputs:
-    """The CNN's outputs on some rows of a dataset, indexed by row, and both estimators on them."""
+    """The CNN's per-trace outputs on some rows of a dataset (one pass), and both estimators on
+    any subset of those rows."""
 
     def __init__(self, net, ds, rows):
         self.labels, self.rows = ds.labels, np.asarray(rows)
-        self.mean, self.std, self.embed = cnn_outputs(net, ds, self.rows)
+        mean, std, self.embed = predict_cnn(net, ds, self.rows, batch_size=4096, progress=False,
+                                            with_embedding=True)
+        self.mean, self.std = mean[:, 0], std[:, 0]
         self.pos = pd.Series(np.arange(len(self.rows)), index=self.rows)
 
     def estimate(self, name, estimator, rows) -> pd.DataFrame:
         ix = self.pos.loc[rows].to_numpy()
         drive = self.labels["drive_id"].to_numpy()[rows]
-        if name == "fusion":
-            frame = estimator.predict(self.mean[ix], self.std[ix], drive)
-        else:
-            pooled = pd.DataFrame(self.embed[ix]).groupby(drive, sort=True)
-            means, n = pooled.mean(), pooled.size().to_numpy()
-            pooled_t = torch.tensor(means.to_numpy(np.float32))
-            with torch.no_grad():
-                m, sd = estimator.head(pooled_t, torch.tensor(n.astype(np.float32)))
-                ratio = estimator.range_ratio(pooled_t).numpy()
-            frame = interval_frame(means.index, m.numpy(), sd.numpy(), n)
-            frame["range_ratio"] = ratio
+        frame = (estimator.predict(self.mean[ix], self.std[ix], drive) if name == "fusion"
+                 else estimator.predict(self.embed[ix], drive))
         truth = pd.Series(self.labels["tread_depth_mm"].to_numpy()[rows]).groupby(drive).first()
         frame["true_tread_depth_mm"] = truth.loc[frame["drive_id"]].to_numpy()
         return frame

@@ -173,8 +173,10 @@ def load_mean_pool(path):
     return pool.eval()
 
 
-def predict_cnn(net, dataset, indices, batch_size: int = 1024, progress: bool = True):
-    """(mean (n, 2), std (n, 2) or None) in target units for traces ``indices`` of a dataset."""
+def predict_cnn(net, dataset, indices, batch_size: int = 1024, progress: bool = True,
+                with_embedding: bool = False):
+    """(mean (n, 2), std (n, 2) or None) in target units for traces ``indices`` of a dataset;
+    with ``with_embedding`` also the trunk's per-trace embedding (n, hidden), from the same pass."""
     import torch
     from tqdm.auto import tqdm
 
@@ -184,19 +186,24 @@ def predict_cnn(net, dataset, indices, batch_size: int = 1024, progress: bool = 
     p = lab["pressure_kPa"].to_numpy(np.float32)
     v = lab["speed_kmh"].to_numpy(np.float32)
     device = next(net.parameters()).device
-    means, stds = [], []
+    means, stds, embeds = [], [], []
     with torch.no_grad():
         for start in tqdm(range(0, len(idx), batch_size), desc="predict cnn", disable=not progress,
                           leave=False):
             b = idx[start:start + batch_size]
-            x = torch.from_numpy(np.asarray(dataset.strain[b], dtype=np.float32)).to(device)
-            mean, std = net.predict_physical(x, torch.from_numpy(p[b]).to(device),
-                                             torch.from_numpy(v[b]).to(device))
+            x = torch.from_numpy(np.array(dataset.strain[b], dtype=np.float32)).to(device)
+            h, mean, std = net.embed_and_predict(x, torch.from_numpy(p[b]).to(device),
+                                                 torch.from_numpy(v[b]).to(device))
             means.append(mean.cpu().numpy())
             if std is not None:
                 stds.append(std.cpu().numpy())
+            if with_embedding:
+                embeds.append(h.cpu().numpy())
     mean = np.concatenate(means) if means else np.empty((0, len(TARGETS)))
-    return mean, (np.concatenate(stds) if stds else None)
+    std = np.concatenate(stds) if stds else None
+    if not with_embedding:
+        return mean, std
+    return mean, std, (np.concatenate(embeds) if embeds else np.empty((0, net.fuse2.out_features), np.float32))
 
 
 # ------------------------------------------------------------------------ feature models

@@ -172,29 +172,28 @@ class StrainCNN(nn.Module):
         """Physical inputs -> per-trace embedding (B, hidden) (the drive model's input)."""
         return self.hidden(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
 
-    def embed_and_predict(self, strain, pressure_kPa, speed_kmh):
-        """Physical inputs -> (embedding (B, hidden), means (B, 2), stds (B, 2) or None) in one pass."""
-        h = self.hidden(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
-        out = self.out(self.drop(h))
-        mu = out[:, :len(TARGETS)] * self.target_std + self.target_mean
-        if not self.gaussian_nll:
-            return h, mu, None
-        return h, mu, torch.exp(0.5 * out[:, len(TARGETS):].clamp(-12.0, 6.0)) * self.target_std
-
     def forward_scaled(self, x, s):
         """Standardised inputs -> (standardised means (B, 2), log-variances (B, 2) or None)."""
-        out = self.out(self.drop(self.hidden(x, s)))
+        return self._head(self.hidden(x, s))
+
+    def _head(self, h):
+        out = self.out(self.drop(h))
         if self.gaussian_nll:
-            mu, log_var = out[:, :len(TARGETS)], out[:, len(TARGETS):].clamp(-12.0, 6.0)
-            return mu, log_var
+            return out[:, :len(TARGETS)], out[:, len(TARGETS):].clamp(-12.0, 6.0)
         return out, None
+
+    def _physical(self, mu, log_var):
+        mean = mu * self.target_std + self.target_mean
+        return mean, None if log_var is None else torch.exp(0.5 * log_var) * self.target_std
 
     def predict_physical(self, strain, pressure_kPa, speed_kmh):
         """Means and standard deviations (None without the NLL head) in target units."""
-        mu, log_var = self.forward_scaled(*self.scale_inputs(strain, pressure_kPa, speed_kmh))
-        mean = mu * self.target_std + self.target_mean
-        std = None if log_var is None else torch.exp(0.5 * log_var) * self.target_std
-        return mean, std
+        return self._physical(*self.forward_scaled(*self.scale_inputs(strain, pressure_kPa, speed_kmh)))
+
+    def embed_and_predict(self, strain, pressure_kPa, speed_kmh):
+        """Physical inputs -> (embedding (B, hidden), means (B, 2), stds (B, 2) or None) in one pass."""
+        h = self.embed(strain, pressure_kPa, speed_kmh)
+        return (h, *self._physical(*self._head(h)))
 
     def forward(self, strain, pressure_kPa, speed_kmh):
         """Strain [-] (B, n_angles), pressure [kPa] (B,), speed [km/h] (B,) ->

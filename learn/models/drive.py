@@ -67,6 +67,7 @@ def fuse(mean, var, drive_ids):
 
 
 def interval_frame(drive_id, mean, sd, n) -> pd.DataFrame:
+    """Per drive: ``drive_id``, ``tread_depth_mm``, its std, the 90 % ``lo`` / ``hi`` [mm], ``n_traces``."""
     mean, sd = np.asarray(mean, float), np.asarray(sd, float)
     return pd.DataFrame({"drive_id": np.asarray(drive_id), "tread_depth_mm": mean, "tread_depth_std_mm": sd,
                          "tread_depth_lo_mm": mean - Z90 * sd, "tread_depth_hi_mm": mean + Z90 * sd,
@@ -193,6 +194,17 @@ class DriveMeanPool(nn.Module):
 
     def _ratio(self, z):
         return torch.sqrt(((z @ self.range_precision) * z).sum(dim=-1).clamp(min=0.0)) / self.range_ref
+
+    def predict(self, embed, drive_ids) -> pd.DataFrame:
+        """Per-trace embeddings (n, E) of any number of drives -> the frame of :func:`interval_frame`
+        plus ``range_ratio`` per drive (the same numbers as ``forward`` per drive)."""
+        pooled = pd.DataFrame(np.asarray(embed, np.float32)).groupby(np.asarray(drive_ids), sort=True)
+        means, n = pooled.mean(), pooled.size().to_numpy()
+        z = torch.tensor(means.to_numpy(np.float32))
+        with torch.no_grad():
+            m, sd = self.head(z, torch.tensor(n.astype(np.float32)))
+            ratio = self.range_ratio(z).numpy()
+        return interval_frame(means.index, m.numpy(), sd.numpy(), n).assign(range_ratio=ratio)
 
     def range_ratio(self, pooled):
         """Distance of mean embeddings (D, E) from the fitting drives over its validation 99th

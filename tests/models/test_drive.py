@@ -209,3 +209,17 @@ def test_drives_outside_the_training_range_get_wider_intervals():
     base = torch.sqrt(pool.tyre_var_mm2 + pool.trace_var_mm2 / 60)
     assert torch.allclose(sd_out, base * ratio_out, rtol=1e-5)
     assert torch.allclose(sd[ratio <= 1], base.expand(int((ratio <= 1).sum())), rtol=1e-5)
+
+
+def test_mean_pool_predict_over_many_drives_equals_its_forward_per_drive():
+    e, t, ids = _embedded_drives(np.random.default_rng(7), n_tyres=40)
+    pool = fit_mean_pool(e, t, ids, ids, ids >= 30, seed=0)
+    keep = np.random.default_rng(8).random(len(ids)) < 0.7  # drives of different lengths
+    frame = pool.predict(e[keep], ids[keep])
+    for d in (0, 17, 39):
+        with torch.no_grad():
+            m, sd = pool(torch.from_numpy(e[keep & (ids == d)]).unsqueeze(0))
+        row = frame.set_index("drive_id").loc[d]
+        assert row["tread_depth_mm"] == pytest.approx(float(m[0]), abs=1e-5)
+        assert row["tread_depth_std_mm"] == pytest.approx(float(sd[0]), rel=1e-5)
+        assert row["n_traces"] == int((keep & (ids == d)).sum())
