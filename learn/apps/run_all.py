@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -110,12 +111,23 @@ def _app(name: str) -> list[str]:
     return [sys.executable, "-m", f"learn.apps.{name}"]
 
 
-def _run(cmd: list[str]) -> None:
+#: (step, wall seconds, CPU seconds of its processes) of every step run so far (the closing table).
+TIMINGS: list[tuple[str, float, float]] = []
+
+
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(cmd: list[str], step: str | None = None) -> None:
     shown = " ".join(cmd[2:]).replace("learn.apps.", "treadwear-") if cmd[1:2] == ["-m"] else " ".join(cmd)
     print("+", shown, flush=True)
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     done = subprocess.run(cmd)
     if done.returncode != 0:
         sys.exit(f"step failed ({done.returncode}): {shown}")
+    TIMINGS.append((step or shown.split()[0], time.perf_counter() - t0, _children_cpu_s() - c0))
 
 
 def main(argv=None) -> int:
@@ -142,7 +154,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if not (data / "manifest.json").exists():
         _run([*_app("generate"), f"out_dir={data}", "progress=false",
-              f"mlflow.tracking_uri={uri}", *args.generate])
+              f"mlflow.tracking_uri={uri}", *args.generate], step=f"generate {data.name}")
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
     if drives is not None:
         train_levels, heldout = wear_split()
@@ -162,7 +174,7 @@ def main(argv=None) -> int:
         for out, overrides in jobs:
             if not (out / "manifest.json").exists():
                 _run([*_app("generate"), "--config-name", "generate_drives", f"out_dir={out}",
-                      *overrides, "progress=false", f"mlflow.tracking_uri={uri}"])
+                      *overrides, "progress=false", f"mlflow.tracking_uri={uri}"], step=f"generate {out.name}")
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
@@ -171,15 +183,17 @@ def main(argv=None) -> int:
     for name in args.models:
         run_dir = base / f"train_{name}"
         _run([*_app("train"), f"model={name}", f"hydra.run.dir={run_dir}", *common,
-              *args.train])
+              *args.train], step=f"train {name}")
         run_dirs.append(str(run_dir))
     _run([*_app("evaluate"), f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
           f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
           *([f"drives.path={drives}", f"drives.train_path={fit}", f"drives.robustness_path={mismatch}",
              f"drives.invariance_paths=[{invariance['a']},{invariance['b']}]", f"drives.stream_path={stream}"]
-            if drives is not None else [])])
-    print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s")
+            if drives is not None else [])], step="evaluate")
+    print(f"\nmain job finished in {time.perf_counter() - t0:.0f} s; per step (wall s, CPU s of its processes):")
+    for step, wall, cpu in TIMINGS:
+        print(f"  {step:<36} {wall:7.1f} {cpu:7.1f}")
     print(f"summary: {Path(args.out) / 'latest' / 'report.json'} (and report.md, runs.json)")
     print(f"run directories: {base}")
     print(f"MLflow: mlflow ui --backend-store-uri {uri}  (experiment 'treadwear'; this job's runs: "
