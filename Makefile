@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test lint paper bench data bench-data verify-data bench-inference bench-scaling clean
+.PHONY: setup run test test-slow lint paper bench data bench-data verify-data bench-inference bench-scaling clean
 
 # One id for every MLflow run of one `make run` (the runs' tag job_id; learn/tracking.py).
 ifndef TREADWEAR_JOB_ID
@@ -29,9 +29,14 @@ run: $(STAMP)
 	$(BIN)/python scripts/predict.py model=runs/latest/export/cnn.onnx input=runs/latest/export/heldout_sample.npz output=runs/latest/export/heldout_predictions.csv
 	$(BIN)/python scripts/predict.py model=runs/latest/export/drive.onnx input=runs/latest/export/heldout_drives_sample.npz output=runs/latest/export/heldout_drive_predictions.csv
 
-## The test suite (what CI runs).
+## The test suite (what CI runs), without the few slow end-to-end tests (marked `slow`: make test-slow).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 -m "not slow"
+
+## The slow end-to-end tests: a real MLflow server and served model, Hydra multirun and Optuna sweeps
+## (CI runs them after make test).
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 -m slow
 
 ## The linter pyproject.toml configures (what CI runs after the tests; also .pre-commit-config.yaml).
 lint: $(STAMP)

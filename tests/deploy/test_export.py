@@ -11,17 +11,10 @@ import pytest
 import torch
 
 from learn.io import package_version
-from tests.helpers.runs import FAKE_METRICS, HELDOUT, N_ANGLES, exported, run_script
+from tests.helpers.runs import FAKE_METRICS, HELDOUT, N_ANGLES, run_script
 
 #: Parity tolerances of the exported CNN against eager PyTorch (float32 on the same CPU).
 TOL_MM, TOL_N = 1e-3, 0.5
-
-
-@pytest.fixture(scope="module")
-def exp():
-    e = exported()
-    assert e["result"].returncode == 0, e["result"].stderr[-3000:]
-    return e
 
 
 def _heldout(exp, n=None):
@@ -167,8 +160,9 @@ def test_registry_round_trip(exp, registry):
     fine = (np.fft.irfft(np.fft.rfft(strain, axis=1), 2 * N_ANGLES, axis=1) * 2).astype(np.float32)
     again = model.predict({"strain": fine, "pressure_kPa": p, "speed_kmh": v})
     assert np.max(np.abs(np.asarray(again["tread_depth_mm"]) - np.asarray(out["tread_depth_mm"]))) <= TOL_MM
-    # Outside the training speeds (20-120 km/h) but possible: predicted and flagged.
-    fast = model.predict({"strain": strain, "pressure_kPa": p, "speed_kmh": np.full_like(v, 150.0)})
+    # Outside the training speeds (the card's range) but possible (< 400 km/h): predicted and flagged.
+    top = json.loads((exp["out"] / "cnn.card.json").read_text())["training_ranges"]["speed_kmh"][1]
+    fast = model.predict({"strain": strain, "pressure_kPa": p, "speed_kmh": np.full_like(v, top + 50.0)})
     assert all("speed_kmh" in flag for flag in fast["out_of_training_range"])
     with pytest.raises(MlflowException, match="microstrain"):
         model.predict({"strain": strain * 1e6, "pressure_kPa": p, "speed_kmh": v})

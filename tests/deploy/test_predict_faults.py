@@ -4,7 +4,6 @@ that does not grow with the number of traces (issue 11, cases 1, 2, 6, 10, 11, 1
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -14,13 +13,12 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from omegaconf import OmegaConf
 
-from learn.cli import one_line_errors
 from learn.deploy.runtime import NO_CARD_FLAG
 from learn.io import temp_target
 from tests.helpers import ROOT
 from tests.helpers.fs import mount_namespaces, run_on_tmpfs
+from tests.helpers.runs import predict_app, predict_in_process
 
 
 @pytest.fixture(scope="module")
@@ -31,20 +29,12 @@ def sample(exp):
 
 @pytest.fixture(scope="module")
 def app():
-    spec = importlib.util.spec_from_file_location("predict_app", ROOT / "scripts" / "predict.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return one_line_errors(module.run)  # the app's task function, as Hydra calls it
+    return predict_app()  # the app's task function, as Hydra calls it
 
 
 def _predict(app, capsys, **cfg):
     """Run the predict app in this process: (exit status, stdout, stderr)."""
-    try:
-        code = app(OmegaConf.create({k: str(v) if hasattr(v, "__fspath__") else v for k, v in cfg.items()}))
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return predict_in_process(app, capsys, **cfg)
 
 
 def _table(arrays, columns=None):

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
+from types import SimpleNamespace
+
 import numpy as np
 import onnxruntime as ort
 import pandas as pd
 import pytest
 
-from tests.helpers.runs import N_ANGLES, run_script
+from tests.helpers.runs import N_ANGLES, predict_app, predict_in_process, run_script
 
 
 @pytest.fixture(scope="module")
@@ -24,16 +27,26 @@ def _ort(exp, strain, p, v):
 
 
 def _predict(exp, tmp_path, arrays=None, raw: bytes | None = None, suffix=".npz",
-             model="cnn.onnx", extra=()):
+             model="cnn.onnx", extra=(), app=None, capsys=None):
+    """scripts/predict.py on the arrays (or raw bytes) as a file: (result, output path). With ``app``
+    (:func:`predict_app`) in this process, the result's fields those of a finished process."""
     inp = tmp_path / f"in{suffix}"
     if raw is not None:
         inp.write_bytes(raw)
     elif arrays is not None:
         np.savez(inp, **arrays)
     out = tmp_path / "pred.csv"
+    if app is not None:
+        code, stdout, stderr = predict_in_process(app, capsys, model=exp["out"] / model, input=inp, output=out)
+        return SimpleNamespace(returncode=code, stdout=stdout, stderr=stderr), out
     res = run_script("predict.py", f"model={exp['out'] / model}", f"input={inp}",
                      f"output={out}", *extra)
     return res, out
+
+
+@pytest.fixture(scope="module")
+def app():
+    return predict_app()
 
 
 def test_predicts_with_units_and_uncertainty(exp, sample, tmp_path):
@@ -103,28 +116,31 @@ REFUSALS = {
 
 
 @pytest.mark.parametrize("case", list(REFUSALS))
-def test_refuses_bad_input(exp, sample, tmp_path, case):
+def test_refuses_bad_input(exp, sample, tmp_path, case, app, capsys):
+    """Every refusal is one ``error:`` line, exit status 2 and no output file (the app's task function
+    with the apps' error contract, in this process; the script itself: the other tests here)."""
     spec, needle = REFUSALS[case]
+    run = functools.partial(_predict, app=app, capsys=capsys)
     if "raw" in spec and not spec.get("npy"):
-        res, out = _predict(exp, tmp_path, raw=spec["raw"])
+        res, out = run(exp, tmp_path, raw=spec["raw"])
     elif spec.get("npy"):
         np.save(tmp_path / "a.npy", sample["strain"])
-        res, out = _predict(exp, tmp_path, raw=(tmp_path / "a.npy").read_bytes())
+        res, out = run(exp, tmp_path, raw=(tmp_path / "a.npy").read_bytes())
     elif spec.get("obj"):
         arrays = _arrays(sample, strain=np.array([object()] * 8, dtype=object))
         inp = tmp_path / "in.npz"
         np.savez(inp, **arrays)  # allow_pickle on save; predict must refuse to unpickle
-        res, out = _predict(exp, tmp_path, raw=inp.read_bytes())
+        res, out = run(exp, tmp_path, raw=inp.read_bytes())
     elif "nan" in spec:
         arrays = _arrays(sample)
         arrays[spec["nan"]] = _nan_at(arrays[spec["nan"]], 3, spec.get("value", np.nan))
-        res, out = _predict(exp, tmp_path, arrays)
+        res, out = run(exp, tmp_path, arrays)
     elif "scale" in spec:
-        res, out = _predict(exp, tmp_path, _arrays(sample, strain=sample["strain"] * spec["scale"]))
+        res, out = run(exp, tmp_path, _arrays(sample, strain=sample["strain"] * spec["scale"]))
     else:
-        res, out = _predict(exp, tmp_path, _arrays(sample, **spec["change"]))
+        res, out = run(exp, tmp_path, _arrays(sample, **spec["change"]))
     assert res.returncode == 2, (res.stdout, res.stderr)
-    assert res.stderr.strip().startswith("error:"), res.stderr
+    assert res.stderr.strip().startswith("error:") and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert needle in res.stderr, res.stderr
     assert not out.exists()
 

@@ -28,8 +28,9 @@ from tests.helpers.training import TINY_CNN
 
 #: The export parity tolerances (conf/export.yaml): tread depth [mm], load [N].
 TOL_MM, TOL_N = 1e-3, 0.5
-#: One worker runs this module: its fixture is set up once (pyproject: --dist loadgroup).
-pytestmark = pytest.mark.xdist_group("mlflow-server")
+#: One worker runs this module: its fixture is set up once (pyproject: --dist loadgroup). Slow (two
+#: servers, four app processes): `make test-slow`, which CI runs after `make test`.
+pytestmark = [pytest.mark.xdist_group("mlflow-server"), pytest.mark.slow]
 NAME = "treadwear-cnn"
 JOB = "server-test-job"
 

@@ -19,6 +19,10 @@ from learn.experiment.report import validate_report
 from tests.helpers import ROOT
 from tests.helpers.training import _cfg, _train
 
+#: One worker runs this module, so that its fixtures (drive data, a trained CNN, an evaluation) are
+#: made once (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("drive-evaluation")
+
 
 @pytest.fixture(scope="module")
 def drives(tmp_path_factory):

@@ -2,17 +2,17 @@
 
 Nothing is trained: the CNN has random weights and the normalisation of the training split
 (parity and the I/O contract do not need a good model); the ridge feature model is fitted on
-64 traces in milliseconds. The export is built once per process (``exported()``).
+64 traces in milliseconds. The export is built once per test run and shared by the xdist workers (``build_export`` into
+:func:`tests.helpers.shared.shared_dir`, read back by ``exported``).
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -69,6 +69,31 @@ def build_runs(root: Path) -> dict:
             "latest": latest, "heldout_rows": np.concatenate(list(idx.heldout.values()))}
 
 
+def predict_app():
+    """scripts/predict.py's task function under the apps' error contract (``learn.cli.one_line_errors``),
+    as Hydra calls it: the refusal paths run in the test's process, without an interpreter start each."""
+    import importlib.util
+
+    from learn.cli import one_line_errors
+
+    spec = importlib.util.spec_from_file_location("predict_app", ROOT / "scripts" / "predict.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return one_line_errors(module.run)
+
+
+def predict_in_process(app, capsys, **cfg) -> tuple[int, str, str]:
+    """Run :func:`predict_app` on ``cfg`` (paths allowed): (exit status, stdout, stderr)."""
+    from omegaconf import OmegaConf
+
+    try:
+        code = app(OmegaConf.create({k: str(v) if hasattr(v, "__fspath__") else v for k, v in cfg.items()}))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 def run_script(name: str, *overrides: str, cwd=None, env=None) -> subprocess.CompletedProcess:
     """Run scripts/<name> as a subprocess (the real entry point); ``env``: extra variables."""
     return subprocess.run([sys.executable, str(ROOT / "scripts" / name), *overrides],
@@ -76,15 +101,32 @@ def run_script(name: str, *overrides: str, cwd=None, env=None) -> subprocess.Com
                           env={**__import__("os").environ, "OMP_NUM_THREADS": "1", **(env or {})})
 
 
-@functools.lru_cache(maxsize=1)
-def exported() -> dict:
-    """Build the runs and export them with the real scripts/export.py (tmp sqlite registry)."""
-    root = Path(tempfile.mkdtemp(prefix="treadwear-export-"))
+#: The job id that tags the export's MLflow objects (learn.tracking.JOB_ID_ENV).
+JOB_ID = "test-job-1"
+
+
+def build_export(root: Path) -> None:
+    """Build the runs under ``root`` and export them with the real scripts/export.py (a sqlite
+    registry in ``root``); the script's exit status and output go to ``root/export_result.json``."""
     runs = build_runs(root)
-    out = root / "latest" / "export"
-    job = "test-job-1"  # the job id that tags the export's MLflow objects (learn.tracking.JOB_ID_ENV)
-    res = run_script("export.py", f"run_dir={runs['latest']}", f"out_dir={out}",
+    res = run_script("export.py", f"run_dir={runs['latest']}", f"out_dir={root / 'latest' / 'export'}",
                      f"registry.tracking_uri=sqlite:///{root}/mlflow.db", "n_parity=64", "quantize=true",
-                     cwd=root, env={"TREADWEAR_JOB_ID": job})  # cwd: MLflow's ./mlruns artifacts land in root
-    return {**runs, "root": root, "out": out, "result": res, "job_id": job,
-            "tracking_uri": f"sqlite:///{root}/mlflow.db"}
+                     cwd=root, env={"TREADWEAR_JOB_ID": JOB_ID})  # cwd: MLflow's ./mlruns artifacts land in root
+    (root / "export_result.json").write_text(json.dumps(
+        {"returncode": res.returncode, "stdout": res.stdout, "stderr": res.stderr}))
+
+
+def exported(root: Path) -> dict:
+    """The runs and the export that :func:`build_export` made under ``root``, as the tests use them."""
+    from learn.data import open_dataset
+    from learn.experiment.splits import WearLevelSplit
+    from learn.models.artifacts import load_cnn
+
+    root = Path(root)
+    ds = open_dataset(root / "data")
+    idx = WearLevelSplit(heldout=HELDOUT).split(ds.labels["wear_mm"].to_numpy())
+    return {"dataset": ds, "net": load_cnn(root / "train_cnn" / "model" / "cnn.pt"),
+            "cnn_dir": root / "train_cnn", "ridge_dir": root / "train_ridge", "latest": root / "latest",
+            "heldout_rows": np.concatenate(list(idx.heldout.values())), "root": root,
+            "out": root / "latest" / "export", "job_id": JOB_ID, "tracking_uri": f"sqlite:///{root}/mlflow.db",
+            "result": SimpleNamespace(**json.loads((root / "export_result.json").read_text()))}

@@ -32,7 +32,7 @@ def _cfg(config_name, tiny, tmp_path, overrides, run_name="run"):
 
 
 def _train(model, tiny, tmp_path, extra=()):
-    over = [f"model={model}", "experiment=tiny", *(TINY_CNN if model.startswith("cnn") else []),
+    over = [f"model={model}", "experiment=tiny", "torch_threads=1", *(TINY_CNN if model.startswith("cnn") else []),
             *TINY.get(model, []), *extra]
     cfg = _cfg("train", tiny, tmp_path, over, run_name=f"train_{model}")
     with open_dict(cfg):
