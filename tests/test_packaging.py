@@ -98,4 +98,4 @@ def test_licence_citation_changelog_and_tooling():
     assert "ruff" in (ROOT / ".pre-commit-config.yaml").read_text()
     steps = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
              if line.strip() and not line.startswith("#")]
-    assert steps[-3:] == ["make test", "make lint", "bash .ci/install_check.sh"]
+    assert steps[-4:] == ["make test", "make test-slow", "make lint", "bash .ci/install_check.sh"]
