@@ -8,6 +8,13 @@ Runs the real pipeline (``learn.dataset.generate.run`` on ``conf/generate.yaml``
 ``--n-drives`` on ``conf/generate_drives.yaml``; MLflow off) into a temporary directory and prints
 traces/s (and drives/s) for the shard phase and end to end (with the combined labels, data card,
 figure and manifest). Extra arguments are Hydra overrides.
+
+It then times one in-process ``physics.simulate_batch`` call (one thread) on the first
+``--reference-traces`` operating points of the dataset just written (the same model and mix),
+prints the end-to-end rate over that rate (the generation / physics ratio: 2 workers on 2 cores
+can reach about 2), and where the workers' time went: the operating-point draw, the physics, the
+sensor model, and the rest of the shard phase (labels, writing, checksums, start-up, idle); and
+the parent's finalising (combined labels, data card, figure, manifest).
 """
 
 from __future__ import annotations
@@ -19,7 +26,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
+from learn.config import to_container
+from learn.dataset.drive_job import build_drive_job
 from learn.dataset.generate import compose_config, compose_drives_config, run
+from learn.dataset.job import build_job
+from learn.dataset.reader import open_dataset
+from learn.dataset.sampling import physics_inputs
+from learn.io import read_json
+from physics import simulate_batch
 
 
 def main() -> None:
@@ -29,6 +45,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=0, help="0 = all cores")
     parser.add_argument("--n-angles", type=int, default=1024)
     parser.add_argument("--out", type=Path, default=None, help="keep the dataset here")
+    parser.add_argument("--reference-traces", type=int, default=20_000,
+                        help="operating points of the in-process simulate_batch reference")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/generate.yaml")
     args = parser.parse_args()
     tmp = None
@@ -47,6 +65,8 @@ def main() -> None:
         summary = run(cfg)
         total = time.perf_counter() - t0
         size = sum(f.stat().st_size for f in Path(out).iterdir() if f.is_file())
+        phases = _worker_phases(Path(out))
+        ref_n, ref_s = _in_process(cfg, Path(out), args.reference_traces, args.n_angles)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -59,6 +79,41 @@ def main() -> None:
     print(f"shards:     {summary['seconds']:.2f} s  {summary['traces_per_s']:,.0f} traces/s")
     print(f"end to end: {total:.2f} s  {summary['generated'] / total:,.0f} traces/s "
           "(validation, shards, labels, data card, manifest)")
+    ref_rate = ref_n / ref_s
+    print(f"in process: {ref_s:.2f} s  {ref_rate:,.0f} traces/s (one simulate_batch call, one thread, "
+          f"{ref_n} of these operating points)")
+    print(f"generation / physics ratio: {summary['generated'] / total / ref_rate:.2f} (end to end over in process)")
+    workers = cfg.workers or cores
+    busy = min(workers, cores) * summary["seconds"]
+    rest = busy - sum(phases.values())
+    print(f"where the time goes (core-seconds of {min(workers, cores)} worker(s) in the shard phase, "
+          f"{busy:.1f} in all):")
+    for name, sec in (*phases.items(), ("labels, writing, checksums, start-up, idle", rest)):
+        print(f"  {name:<44} {sec:8.1f}  {100 * sec / busy:5.1f} %")
+    print(f"  {'finalising in the parent (labels, card, manifest)':<44} {total - summary['seconds']:8.1f}")
+
+
+def _worker_phases(out: Path) -> dict:
+    """Seconds summed over the shard records: operating-point draw, physics, sensor model."""
+    sums = {"operating-point draw": 0.0, "physics (simulate_batch)": 0.0, "sensor model": 0.0}
+    for f in sorted(out.glob("shard-*.json")):
+        r = read_json(f)
+        for name, key in zip(sums, ("draw_s", "physics_s", "sensor_s")):
+            sums[name] += float(r.get(key, 0.0))
+    return sums
+
+
+def _in_process(cfg, out: Path, n: int, n_angles: int) -> tuple[int, float]:
+    """(traces, seconds) of one single-threaded simulate_batch call on the dataset's first n points."""
+    labels = open_dataset(out).labels
+    n = min(n, len(labels))
+    inputs = physics_inputs({c: labels[c].to_numpy()[:n] for c in labels.columns})
+    plain = to_container(cfg)
+    job, _ = (build_drive_job if plain.get("layout") == "drives" else build_job)(plain)
+    with threadpool_limits(1):
+        t0 = time.perf_counter()
+        simulate_batch(job.tire, **inputs, n_angles=n_angles, load_grid=job.load_grid)
+        return n, time.perf_counter() - t0
 
 
 if __name__ == "__main__":

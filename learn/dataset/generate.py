@@ -102,6 +102,7 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
     check_free_space(job.out_dir, shard_bytes(n, job.n_angles, job.store_clean), f"shard {index}")
     labels = job.plan.draw(job.tire, job.seed, start, n, index)
     inputs = physics_inputs(labels)
+    t_draw, physics_s, sensor_s = time.perf_counter() - t0, 0.0, 0.0  # where a shard's time goes
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
     rng = np.random.default_rng(np.random.SeedSequence(job.seed, spawn_key=(1, index)))
     sensor_labels = []
@@ -110,12 +111,15 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
             threadpool_limits(1):
         for b in range(0, n, BLOCK):
             sl = slice(b, min(b + BLOCK, n))
+            t1 = time.perf_counter()
             res = simulate_batch(job.tire, **{k: v[sl] for k, v in inputs.items()},
                                  n_angles=job.n_angles, load_grid=job.load_grid)
+            t2 = time.perf_counter()
             for column, (attr, scale) in PHYSICS_LABELS.items():
                 extra[column][sl] = getattr(res, attr) * scale
             w.strain[sl], drawn = job.sensor.apply(res.strain, res.omega_rad_s, rng,
                                                    band_limit=job.tire.n_modes)
+            physics_s, sensor_s = physics_s + t2 - t1, sensor_s + time.perf_counter() - t2
             sensor_labels.append(drawn)
             if job.store_clean:
                 w.clean[sl] = res.strain
@@ -124,7 +128,8 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
         frame = pd.DataFrame(labels)
         frame["regime"] = pd.Categorical(frame["regime"], categories=REGIMES)
         w.labels = frame
-        w.extra = {"compute_s": round(time.perf_counter() - t0, 4)}
+        w.extra = {"compute_s": round(time.perf_counter() - t0, 4), "draw_s": round(t_draw, 4),
+                   "physics_s": round(physics_s, 4), "sensor_s": round(sensor_s, 4)}
     return w.record
 
 
