@@ -18,7 +18,7 @@ batch_size: 1024
 allow_missing_card: false
 # Stream front end for a recording (learn/signal/settings.py, docs/export.md "Predict on a recording").
 frontend:
-  threshold_fraction: 0.3    # passage threshold: fraction of the running peak level above the baseline [-]
+  threshold_fraction: 0.3    # passage threshold: fraction of the peak level above the baseline [-] (= the sensor model's)
   level_passages: 8          # running peak level: median peak of this many last passages [-]
   min_level_ue: 300.0        # no passage sought below this peak level [microstrain]
   min_pulse_s: 0.0004        # shorter above the threshold: a spike (never under 4 samples) [s]
@@ -32,7 +32,7 @@ frontend:
   max_speed_change: 0.3      # .. and never more than this relative change [-]
   duty_tolerance: 0.25       # passage duration / period within this of its running median [-]
   rolling_radius_m: 0.308    # speed = 2 pi r / period without a speed channel [m]
-  reference_offset_deg: 0.0  # contact centre after the threshold midpoint [deg] (scripts/calibrate_reference.py)
+  reference_offset_deg: 0.0  # training traces' phi = 0 after the threshold midpoint [deg]: 0 for sensor.trigger=passage
 
 defaults:
   - _self_

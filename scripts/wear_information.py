@@ -6,8 +6,12 @@
 For an operating point the liner trace is linearised (central finite differences of
 ``physics.simulate_batch``) in the unknowns: wear, load, slip ratio, and the nuisances of the
 default dataset with Gaussian priors of the same spread as its uniform ranges (friction,
-Unitire shape factors, damping, tyre-to-tyre stiffness, gauge gain, offset, drift and trigger
-jitter). With white gauge noise the Fisher information gives the lowest standard deviation any
+Unitire shape factors, damping, tyre-to-tyre stiffness, gauge gain, offset, drift and the angle
+reference). The reference is the dataset's ``sensor.trigger``: ``passage`` (default) references
+every simulated trace at its own detected passage before the finite differences (the passage moves
+with every parameter), and the remaining shift is the detector's error from the noise
+(:func:`learn.dataset.passage.timing_noise`, ~0.003 deg), the jitter being taken out by the
+trigger; ``contact`` keeps the contact-centred traces with the jitter as the shift. With white gauge noise the Fisher information gives the lowest standard deviation any
 unbiased estimator of the wear can reach from that one trace. With the paper's slip-only brush
 (``--tire paper_exact``) a trace near free rolling says little about the tread (wear acts only
 through the bristle moment l * tau, Eq. 57, and tau vanishes with the slip); with the default
@@ -45,7 +49,7 @@ def dataset_priors(overrides=()) -> tuple[dict, dict]:
     Returns ``(priors, sensor)``: ``priors`` maps each nuisance to (nominal value, standard
     deviation): a uniform range [a, b] of ``sampling`` to ((a + b) / 2, (b - a) / sqrt(12)), a
     stiffness spread of p % to the tyre's value and 2 p / 100 / sqrt(12) of it. ``sensor`` holds
-    the gauge's noise, gain error, offset, drift and jitter RMS. (With the load-dependent
+    the gauge's noise, gain error, offset, drift and jitter RMS and its trigger. (With the load-dependent
     footprint unitire_n is the law's flattest uniformity and unitire_lambda its offset.)
     """
     from omegaconf import OmegaConf
@@ -64,7 +68,7 @@ def dataset_priors(overrides=()) -> tuple[dict, dict]:
         priors[field] = (value, value * 2 * sampling["stiffness_variation_pct"][column] / 100 / SQ12)
     return priors, {"noise_ue": sensor["noise_ue_rms"], "gain_pct": sensor["gain_error_pct_rms"],
                     "offset_ue": sensor["offset_ue_rms"], "drift_ue": sensor["drift_ue_rms"],
-                    "jitter_deg": sensor["trigger_jitter_deg_rms"]}
+                    "jitter_deg": sensor["trigger_jitter_deg_rms"], "trigger": sensor.get("trigger", "passage")}
 
 
 #: Nuisance priors and gauge settings of the default dataset (not a copy: read from conf/).
@@ -83,9 +87,11 @@ SLIPS = [-0.08, -0.05, -0.03, -0.02, -0.01, -0.005, -0.003, -0.002, -0.001, -0.0
 
 def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3.6, wear_m=0.003,
                noise_ue=SENSOR["noise_ue"], gain_pct=SENSOR["gain_pct"], offset_ue=SENSOR["offset_ue"],
-               drift_ue=SENSOR["drift_ue"], jitter_deg=SENSOR["jitter_deg"],
+               drift_ue=SENSOR["drift_ue"], jitter_deg=SENSOR["jitter_deg"], trigger=SENSOR["trigger"],
                nuisances=True, params=PAPER_205_55R16, load_grid=LOAD_GRID):
     """Cramér-Rao bounds (wear [mm], load [N]) for one trace at one operating point."""
+    from learn.dataset.passage import passage_angle, shift, timing_noise
+
     nominal = {"load_N": load_N, "slip_ratio": slip_ratio, "wear_m": wear_m, **{k: v for k, (v, _) in PRIORS.items()}}
     steps = dict(STEPS)
     if nuisances:
@@ -99,6 +105,9 @@ def wear_bound(slip_ratio, *, load_N=4500.0, pressure_Pa=2.4e5, speed_mps=70 / 3
     kw["mu_d"] = 0.8 * kw["mu_s"]
     traces = simulate_batch(params, cols["load_N"], pressure_Pa, speed_mps, cols["slip_ratio"], cols["wear_m"],
                             load_grid=load_grid, **kw).strain
+    if trigger == "passage":  # every trace on its own passage; the shift left: the detector's noise error
+        traces = shift(traces, passage_angle(traces)[0])
+        jitter_deg = float(np.degrees(timing_noise(traces[:1], noise_ue * 1e-6)[0]))
     base = traces[0]
     K = base.size
     scale = {"wear_m": 1e-3}  # per mm
@@ -128,7 +137,7 @@ CASES = {
     "default data": {},
     "no tyre or footprint spread": {"nuisances": False},
     "ideal gauge (0.5 ue noise only)": {"noise_ue": 0.5, "gain_pct": 0, "offset_ue": 0, "drift_ue": 0,
-                                        "jitter_deg": 0, "nuisances": False},
+                                        "jitter_deg": 0, "trigger": "contact", "nuisances": False},
 }
 
 

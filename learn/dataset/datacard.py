@@ -95,6 +95,7 @@ def write_datacard(out_dir: Path, labels, job, figure: Path, summary: dict) -> P
               f"- white noise {s.noise_ue_rms:g} ue RMS, gain error {s.gain_error_pct_rms:g} % RMS, "
               f"offset {s.offset_ue_rms:g} ue RMS, drift {s.drift_ue_rms:g} ue RMS per revolution, "
               f"trigger jitter {s.trigger_jitter_deg_rms:g} deg RMS",
+              f"- trigger: {s.trigger} (phi = 0 at {s.reference})",
               f"- time-domain sampling: {f'{s.sample_rate_Hz:g} Hz' if s.sample_rate_Hz else 'off'}",
               "", "## Example traces", "",
               f"![one trace per wear level]({Path(figure).relative_to(out_dir).as_posix()})", ""]

@@ -32,7 +32,7 @@ from .vehicle import GRAVITY_M_S2, WHEELS, Vehicle
 __all__ = ["DRIVES_ALGORITHM_VERSION", "DRIVE_LABEL_UNITS", "DriveJob", "build_drive_job"]
 
 #: Bumped whenever the same drive config would give other bytes (part of the plan hash).
-DRIVES_ALGORITHM_VERSION = 2
+DRIVES_ALGORITHM_VERSION = 3  # 3: sensor.trigger (passage), stream label reference_time_s
 
 #: Every label column of a drive dataset with its unit (``labels.parquet`` adds shard, row).
 DRIVE_LABEL_UNITS = {
@@ -177,7 +177,7 @@ class DriveJob:
             f"- cycles: {', '.join(f'{n} ({w:.0%})' for n, w in p.cycles)}; styles: "
             f"{', '.join(f'{s.name} ({s.weight:.0%})' for s in p.styles)}; {cars}",
             f"- slip inverted to {self.slip_tolerance_N:g} N; saturated traces: {int(labels['slip_saturated'].sum())}",
-            f"- angles per trace: {self.n_angles} (phi from -pi, contact centre at 0), float32 strain [-]",
+            f"- angles per trace: {self.n_angles} (phi from -pi; phi = 0: {self.sensor.reference}), float32 strain [-]",
             f"- seed: {self.seed}; plan hash: `{self.plan_hash[:16]}`; clean traces stored: {self.store_clean}",
         ]
 

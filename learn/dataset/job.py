@@ -31,7 +31,7 @@ __all__ = ["TIRE_KEYS", "ALGORITHM_VERSION", "BLOCK", "PHYSICS_LABELS", "PHYSICS
 
 #: Bumped whenever the same config would give other bytes; part of the plan hash, so that a
 #: dataset is never resumed or reported complete by code that computes it differently.
-ALGORITHM_VERSION = 3
+ALGORITHM_VERSION = 4  # 4: sensor.trigger (passage: traces referenced at their detected passage)
 BLOCK = 1024  # traces per computation block inside a shard (fixed: part of the data's definition)
 
 #: Physics outputs stored as label columns (name -> (result attribute, scale)).
@@ -103,7 +103,7 @@ class Job:
         """Data-card bullet lines for this layout."""
         return [
             f"- traces: {self.n_traces} in {self.n_shards} shard(s) of up to {self.shard_size}",
-            f"- angles per trace: {self.n_angles} (phi from -pi, contact centre at 0), float32 strain [-]",
+            f"- angles per trace: {self.n_angles} (phi from -pi; phi = 0: {self.sensor.reference}), float32 strain [-]",
             f"- seed: {self.seed}; design: {self.plan.design}; plan hash: `{self.plan_hash[:16]}`",
             f"- clean traces stored: {self.store_clean}",
         ]

@@ -159,8 +159,13 @@ class GenerateConfig:
     def data_config(self) -> dict:
         """The data-defining part (hashed into the plan): tyre, sampling, sensor, storage, size, seed."""
         tire = {k: v for k, v in dataclasses.asdict(self.tire).items() if v is not None}
-        return {"tire": tire, "sampling": self.sampling, "sensor": self.sensor,
+        return {"tire": tire, "sampling": self.sampling, "sensor": _sensor(self.sensor, self.sensor_model),
                 "storage": dataclasses.asdict(self.storage), "n_traces": self.n_traces, "seed": self.seed}
+
+
+def _sensor(section, model) -> dict:
+    """The ``sensor`` section with its ``trigger`` resolved (a section without it: the default)."""
+    return {**dict(section), "trigger": model.trigger}
 
 
 ConfigStore.instance().store(name="generate_schema", node=GenerateConfig)
@@ -263,6 +268,7 @@ class GenerateDrivesConfig:
         keys = ("sampling", "tyres", "sensor", "vehicle", "fleet", "cycle", "drive", "road", "pressure")
         stream = {} if self.stream_model is None else {"stream": dataclasses.asdict(self.stream_model)}
         return {"layout": "drives", "tire": tire, **{k: getattr(self, k) for k in keys},
+                "sensor": _sensor(self.sensor, self.sensor_model),
                 "slip": dataclasses.asdict(self.slip), "storage": dataclasses.asdict(self.storage),
                 "n_drives": self.n_drives, "seed": self.seed, **stream}  # no stream: the hash of before
 

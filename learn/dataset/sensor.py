@@ -1,20 +1,40 @@
 """Strain-gauge sensor model: what the liner gauge and its electronics add to a clean trace.
 
-For a clean liner strain eps(phi) on the fixed angle grid phi_j = -pi + 2 pi j / K [rad], each
-trace gets its own sensor (every trace is an independent tyre + sensor instance; in the drive
-layout the gain and offset are passed in, one gauge per tyre, and the rest is drawn per
-revolution):
+For a clean liner strain eps(phi) on the fixed angle grid phi_j = -pi + 2 pi j / K [rad] (phi = 0
+at the contact centre), each trace gets its own sensor (every trace is an independent tyre +
+sensor instance; in the drive layout the gain and offset are passed in, one gauge per tyre, and
+the rest is drawn per revolution). The gauge records
 
-    m(phi) = (1 + g) eps(phi + delta) + o + d ((phi + pi) / (2 pi) - 1/2) + noise
+    r(phi) = (1 + g) eps(phi + delta) + o + d ((phi + pi) / (2 pi) - 1/2) + noise
 
 with gain error g ~ N(0, gain_error_pct_rms/100), offset o ~ N(0, offset_ue_rms), drift d ~
 N(0, drift_ue_rms) (a linear baseline wander over the revolution, end to end), trigger jitter
-delta ~ N(0, trigger_jitter_deg_rms) (an error in the once-per-revolution angle reference) and
-white noise of ``noise_ue_rms``. Without ``sample_rate_Hz`` the noise is per grid point and the
-jitter is an exact (Fourier) shift of the band-limited trace. With ``sample_rate_Hz`` the gauge
-is sampled in time at that rate, from a random sampling phase, for the trace's wheel speed; the
-noise is per time sample, and the samples are resampled (periodic linear interpolation) onto the
-fixed angle grid, as a real angle-domain pipeline does.
+delta ~ N(0, trigger_jitter_deg_rms) and white noise of ``noise_ue_rms``. Without
+``sample_rate_Hz`` the noise is per grid point and the jitter is an exact (Fourier) shift of the
+band-limited trace. With ``sample_rate_Hz`` the gauge is sampled in time at that rate, from a
+random sampling phase, for the trace's wheel speed; the noise is per time sample, and the samples
+are resampled (periodic linear interpolation) onto the fixed angle grid, as a real angle-domain
+pipeline does.
+
+Which angle is phi = 0 of the stored trace (``trigger``):
+
+- ``passage`` (default): the revolution's contact passage as a front end finds it: the detector
+  of :mod:`learn.dataset.passage` (the one :mod:`learn.signal` uses in a stream) applied to the
+  recorded revolution r (noise, gain, offset, drift included) gives its passage at phi = a; the
+  stored trace is r advanced by a, ``m(phi) = r~(phi + a) + d (...)`` where r~ is r without the
+  drift (an exact Fourier shift; the drift is a baseline wander in time and stays a ramp over the
+  stored window). The passage then sits at phi = 0 up to the detector's own error on the noisy
+  revolution (about 0.004 deg RMS at 5 microstrain). A real front end has no other trigger, so
+  no extra timing error is added: the jitter moves the gauge's samples against the pulse before
+  the detector (the random sample phase of a gauge in time), which then takes the shift out.
+- ``contact``: phi = 0 is the geometric contact centre plus the jitter (an angle encoder's
+  once-per-revolution reference): ``m = r``. No signal shows the contact centre: the passage of a
+  tyre lies 0.46 +- 0.36 deg before it depending on its footprint skew, so a model trained on
+  these traces reads a front end's revolutions with a tyre-dependent shift.
+
+Both draw the same values in the same order; ``contact`` gives the bytes of algorithm version 3.
+The label ``trigger_shift_deg`` is the total: the stored sample at phi sees the contact-centred
+trace at phi + shift.
 
 Strains are [-] inside; config values in microstrain (ue, 1e-6). ``docs/dataset.md`` gives the
 reasoning behind the defaults.
@@ -28,19 +48,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import ConfigError, check_keys, number
+from .passage import THRESHOLD_FRACTION, passage_angle, shift
 
-__all__ = ["SensorModel", "SENSOR_LABEL_UNITS"]
+__all__ = ["SensorModel", "SENSOR_LABEL_UNITS", "TRIGGERS"]
 
 _UE = 1e-6
 _UPSAMPLE = 4  # band-limited upsampling of the clean trace before time-domain interpolation
 _BLOCK = 1024  # traces per block in the time-domain path (bounds memory)
+#: Angle references of the stored traces (``sensor.trigger``; module doc).
+TRIGGERS = ("passage", "contact")
 
 #: Label columns drawn by the sensor model, with their units.
 SENSOR_LABEL_UNITS = {
     "sensor_gain": "gain factor 1 + g applied to the clean strain [-]",
     "sensor_offset_ue": "additive offset [microstrain]",
     "sensor_drift_ue": "baseline drift over the revolution, end to end [microstrain]",
-    "trigger_jitter_deg": "angle-reference error delta; the sample at phi sees phi + delta [deg]",
+    "trigger_jitter_deg": "angle error delta of the gauge's samples before the trigger; the recorded sample at "
+                          "phi sees phi + delta [deg]",
+    "trigger_shift_deg": "the stored sample at phi sees the contact-centred trace at phi + shift: delta plus the "
+                         "detected passage (trigger passage) or delta (contact) [deg]",
     "sample_phase": "time-sampling phase in units of one sample period, 0 if not sampled [-]",
 }
 
@@ -63,6 +89,8 @@ class SensorModel:
         Standard deviation of the angle-reference error [deg], >= 0.
     sample_rate_Hz : float or None
         Time-domain sampling rate [Hz]; None samples directly on the angle grid.
+    trigger : str
+        Angle reference of the stored traces, one of :data:`TRIGGERS` (module doc).
     """
 
     noise_ue_rms: float = 0.0
@@ -71,19 +99,31 @@ class SensorModel:
     drift_ue_rms: float = 0.0
     trigger_jitter_deg_rms: float = 0.0
     sample_rate_Hz: float | None = None
+    trigger: str = "passage"
 
     @classmethod
     def from_config(cls, cfg, where: str = "sensor") -> SensorModel:
-        """Check a ``sensor`` config section; negative levels raise :class:`ConfigError`."""
+        """Check a ``sensor`` config section; negative levels raise :class:`ConfigError`.
+
+        ``trigger`` may be left out (``passage``)."""
         keys = {"noise_ue_rms", "gain_error_pct_rms", "offset_ue_rms", "drift_ue_rms",
                 "trigger_jitter_deg_rms", "sample_rate_Hz"}
-        check_keys(cfg, where, keys)
+        check_keys(cfg, where, keys, {"trigger"})
+        trigger = cfg.get("trigger", cls.trigger)
+        if trigger not in TRIGGERS:
+            raise ConfigError(f"{where}.trigger = {trigger!r}: valid values are {', '.join(TRIGGERS)}")
         values = {k: number(cfg[k], f"{where}.{k}", 0.0, 1e6 if k.endswith("ue_rms") else 90.0)
                   for k in sorted(keys - {"sample_rate_Hz"})}
         rate = cfg["sample_rate_Hz"]
         if rate is not None:
             rate = number(rate, f"{where}.sample_rate_Hz", 0.0, 1e8, low_open=True)
-        return cls(sample_rate_Hz=rate, **values)
+        return cls(sample_rate_Hz=rate, trigger=trigger, **values)
+
+    @property
+    def reference(self) -> str:
+        """What phi = 0 of a stored trace is (manifests, data cards)."""
+        return ("the detected contact passage (threshold-crossing midpoint, learn.dataset.passage)"
+                if self.trigger == "passage" else "the contact centre (plus the trigger jitter)")
 
     def check_rate(self, max_revolution_Hz: float, min_revolution_Hz: float, n_modes: int,
                    where: str = "sensor") -> None:
@@ -136,6 +176,9 @@ class SensorModel:
             per tyre over many revolutions (:meth:`gain_offset`); then they are not drawn and
             ``rng`` draws only the per-revolution terms (drift, jitter, phase, noise).
 
+        The draws do not depend on ``trigger``; ``passage`` references the recorded revolutions
+        at their detected passage afterwards (module doc).
+
         Returns
         -------
         measured : ndarray (n, K) float32
@@ -160,11 +203,29 @@ class SensorModel:
                 sl = slice(s, min(s + _BLOCK, n))
                 measured[sl] = self._sampled(clean[sl], omega_rad_s[sl], gain[sl], offset[sl],
                                              drift[sl], jitter[sl], phase[sl], rng)
+        total = jitter
+        if self.trigger == "passage":
+            measured, passage = self._at_passage(measured, drift)
+            total = jitter + passage
         labels = {
             "sensor_gain": gain, "sensor_offset_ue": offset / _UE, "sensor_drift_ue": drift / _UE,
-            "trigger_jitter_deg": np.degrees(jitter), "sample_phase": phase,
+            "trigger_jitter_deg": np.degrees(jitter), "trigger_shift_deg": np.degrees(total), "sample_phase": phase,
         }
         return measured, labels
+
+    @staticmethod
+    def _at_passage(recorded, drift):
+        """Recorded revolutions advanced to their detected passage, and its angle [rad] (module doc)."""
+        n, K = recorded.shape
+        out = np.empty((n, K), np.float32)
+        angle = np.empty(n)
+        ramp = np.arange(K) / K - 0.5
+        for s in range(0, n, _BLOCK):
+            sl = slice(s, min(s + _BLOCK, n))
+            angle[sl], _ = passage_angle(recorded[sl], THRESHOLD_FRACTION)
+            baseline = np.outer(drift[sl], ramp)
+            out[sl] = shift(recorded[sl] - baseline, angle[sl]) + baseline
+        return out, angle
 
     def _on_grid(self, clean, gain, offset, drift, jitter, rng, band_limit):
         n, K = clean.shape

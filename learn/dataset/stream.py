@@ -10,7 +10,10 @@ one label row per true revolution of those signals (``shard-NNNNN.stream.parquet
 How every revolution gets its physics: the wheel angle is integrated from the drive's speed
 profile (:class:`DrivePlan`'s PCHIP, sampled at :data:`KNOT_RATE_HZ`) times omega / v of the
 drive's recorded revolutions (slip and rolling radius); revolution j is the angle interval
-[2 pi j - pi, 2 pi j + pi), its contact passage at 2 pi j. Each revolution is simulated
+[2 pi j - pi, 2 pi j + pi), its contact centre at 2 pi j (``passage_time_s``), and its reference
+(``reference_time_s``, phi = 0 of the dataset's recorded revolutions under ``sensor.trigger``) where
+the detector of :mod:`learn.dataset.passage` finds the passage on the revolution's noise-free
+signal through the gauge's band limit (or the centre, for ``contact``). Each revolution is simulated
 (:func:`physics.simulate_batch`, in batches) at its own operating point: the speed at its passage
 from the profile; load, slip ratio and the other per-trace inputs interpolated linearly in time
 between the drive's recorded revolutions (which carry the vehicle dynamics and the slip
@@ -34,6 +37,7 @@ import pandas as pd
 from physics import simulate_batch
 
 from .job import PHYSICS_LABELS
+from .passage import passage_angle
 from .sampling import STIFFNESS
 from .stream_sensor import (
     FINE_TABLE,
@@ -62,7 +66,10 @@ _TWO_PI = 2 * math.pi
 STREAM_LABEL_UNITS = {
     "drive_id": "drive [-]", "tyre_id": "tyre [-]",
     "revolution": "revolution of the stream, 0 = the one at its first sample [-]",
-    "passage_time_s": "time the gauge passes the contact centre (phi = 0) [s]; NaN outside the stream",
+    "passage_time_s": "time the gauge passes the contact centre [s]; NaN outside the stream",
+    "reference_time_s": "time the gauge passes phi = 0 of the dataset's traces (sensor.trigger): passage: the "
+                        "detector's threshold midpoint on the revolution's noise-free signal through the gauge's "
+                        "band limit (learn.dataset.passage); contact: the contact centre [s]; NaN outside the stream",
     "start_time_s": "revolution start, gauge at phi = -pi [s]; NaN before the stream",
     "end_time_s": "revolution end, gauge at phi = +pi [s]; NaN after the stream",
     "sample_start": "first sample of the revolution [-]", "sample_end": "one past its last sample [-]",
@@ -169,6 +176,7 @@ class _Tables:
         self.first, self.done = 0, 0
         self.tab = np.empty((0, FINE_TABLE), np.float32)
         self.physics = {k: np.full(len(slip), np.nan) for k in PHYSICS_LABELS}
+        self.passage = np.zeros(len(slip))  # angle of each revolution's detected passage [rad]
 
     def rows(self, lo: int, hi: int) -> tuple[np.ndarray, int]:
         """Tables of rows ``lo .. hi`` (both included) and the row of the first one."""
@@ -182,6 +190,8 @@ class _Tables:
                 self.physics[column][a:b] = getattr(res, attr) * scale
             new.append(revolution_tables(res.strain, res.omega_rad_s, self.gain, self.model.bandwidth_Hz,
                                          self.job.tire.n_modes, self.model.filter_order))
+            if self.job.sensor.trigger == "passage":
+                self.passage[a:b] = passage_angle(new[-1])[0]
         self.first, self.done = max(lo, self.first), max(self.done, hi + 1)
         self.tab = np.concatenate([keep, *new]) if new else keep
         return self.tab, self.first
@@ -233,7 +243,9 @@ def _drive_stream(job, model, d, rec, rec_t, rec_slip, rec_g, n, out, gain, offs
         spiky[spike_at[hit] - n0] = True
         for f, mask in enumerate((gone, saturated, spiky)):
             flags[f] += np.bincount(row, weights=mask, minlength=len(j))
-    lab = {"revolution": j - j[0], "passage_time_s": passage, "start_time_s": start, "end_time_s": end,
+    reference = inside(wheel.inverse(_TWO_PI * j + tables.passage)) if job.sensor.trigger == "passage" else passage
+    lab = {"revolution": j - j[0], "passage_time_s": passage, "reference_time_s": reference,
+           "start_time_s": start, "end_time_s": end,
            "sample_start": np.clip(np.ceil(np.nan_to_num(start, nan=0.0) * fs), 0, n).astype(np.int64),
            "sample_end": np.clip(np.ceil(np.nan_to_num(end, nan=t_last + 1 / fs) * fs), 0, n).astype(np.int64),
            "complete": np.isfinite(start) & np.isfinite(end), "speed_kmh": speed * 3.6,

@@ -36,7 +36,8 @@ def angle_grid(n_angles: int) -> dict:
     """The model's angle grid: phi_k = -pi + 2 pi k / K [rad], k = 0 .. K - 1 (one revolution)."""
     return {"n_angles": int(n_angles), "start_rad": -np.pi, "step_rad": 2 * np.pi / n_angles,
             "formula": "phi_k = -pi + 2*pi*k/n_angles, k = 0..n_angles-1",
-            "reference": "phi = 0 at the contact centre, sensor enters the footprint at phi < 0"}
+            "reference": "phi = 0 at the training traces' reference (sensor.trigger of their dataset: the "
+                         "detected contact passage, or the contact centre), sensor enters the footprint at phi < 0"}
 
 
 def file_entry(path: Path, parity: dict | None = None) -> dict:

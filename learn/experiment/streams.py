@@ -5,11 +5,13 @@ the per-trace CNN and the fitted drive estimators (:func:`learn.experiment.drive
 
 1. segments every drive's stream (:func:`learn.signal.segment`, the front end as a user runs it:
    speed from the passages, no speed channel) and matches the passages with the true ones
-   (:func:`learn.signal.match_passages`): precision, recall, timing error [deg];
+   (:func:`learn.signal.match_passages`): precision, recall, timing error [deg] against the stream's
+   reference (``reference_time_s``: where the dataset's recorded revolutions have phi = 0) and against
+   the contact centre;
 2. on the drives of tyres at the held-out levels, estimates each drive's tread depth from its
    segmented revolutions in the first ``duration_s`` and, with the same CNN and estimator, from
    the dataset's own recorded revolutions of the same drives over the same time (the ideal
-   traces: cut at the true contact centre, the per-trace sensor model), and compares: RMSE and
+   traces: the per-trace sensor model, referenced by its ``sensor.trigger``), and compares: RMSE and
    90 % coverage of both against the truth, and the RMSE between the two estimates;
 3. reports the front end's throughput over all streams (seconds of signal per second of
    processing, one process; a figure of the run, not a benchmark).
@@ -83,7 +85,7 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
     ds, held = streams.dataset, sorted({float(x) for v in heldout_levels_mm.values() for x in v})
     events = dict(tuple(streams.events.groupby("drive_id")))
     totals = {k: 0 for k in ("n_visible", "n_recalled", "n_detected", "n_matched", "lost_to_dropouts")}
-    errors, dropped, parts = [], {}, []
+    errors, centre, dropped, parts = [], [], {}, []
     wall = signal_s = 0.0
     for rec in open_recordings(path):
         t0 = time.perf_counter()
@@ -96,6 +98,9 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
         for k in totals:
             totals[k] += m[k]
         errors.append(m["errors_deg"])
+        centre.append(match_passages(r["passage_time_s"], rec.truth, events.get(rec.drive_id), rec.sample_rate_Hz,
+                                     r["timed"], (settings or FrontEndSettings()).max_period_s,
+                                     reference="passage_time_s")["errors_deg"])
         for k, v in seg.report["dropped"].items():
             dropped[k] = dropped.get(k, 0) + v
         if np.isin(wear_levels_mm(rec.truth["wear_mm"].to_numpy()[:1]), np.round(held, 3)).all():
@@ -106,10 +111,14 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
                           np.full(keep.sum(), rec.pressure_kPa), np.full(keep.sum(), rec.drive_id),
                           np.nan_to_num(err)))
     err = np.concatenate(errors) if errors else np.empty(0)
+    off = np.concatenate(centre) if centre else np.empty(0)
     out = {"detection_precision": totals["n_matched"] / max(totals["n_detected"], 1),
            "detection_recall": totals["n_recalled"] / max(totals["n_visible"], 1),
            "timing_error_deg_rms": float(np.sqrt(np.mean(err**2))) if err.size else float("nan"),
            "timing_bias_deg": float(err.mean()) if err.size else float("nan"),
+           "timing_error_vs_contact_centre_deg_rms": float(np.sqrt(np.mean(off**2))) if off.size else float("nan"),
+           "timing_bias_vs_contact_centre_deg": float(off.mean()) if off.size else float("nan"),
+           "trigger": streams.dataset.manifest["config"]["sensor"].get("trigger", "contact"),
            "realtime_factor": signal_s / wall if wall else float("nan"),
            "n_streams": int(len(errors)), "signal_s": signal_s, **totals, "dropped": dropped,
            "dataset": str(ds.path), "duration_s": duration_s}
@@ -121,7 +130,8 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
     rows = np.flatnonzero(lab["drive_id"].isin(np.unique(drive)).to_numpy() & (lab["time_s"].to_numpy() < duration_s))
     variants = {
         "streams": _estimate(net, fitted, strain, pressure, speed, drive, truth),
-        # the same cut revolutions re-referenced to the true contact centre: what the cut costs besides the reference
+        # the same cut revolutions moved onto the true reference (reference_time_s: the dataset's phi = 0):
+        # what the cut costs besides the reference
         "streams_true_reference": _estimate(net, fitted, shift_traces(strain, err), pressure, speed, drive, truth),
         "ideal": _estimate(net, fitted, ds.strain[rows], lab["pressure_kPa"].to_numpy()[rows],
                            lab["speed_kmh"].to_numpy()[rows], lab["drive_id"].to_numpy()[rows], truth)}

@@ -4,14 +4,17 @@ Why this detector: the contact pulse is large (thousands of microstrain against 
 so the signal-to-noise ratio does not call for a matched filter, while its width changes 30-fold
 with the speed (a matched filter would need a bank of templates) and its height with load,
 pressure and the gauge's gain. A threshold at a fixed fraction of the running peak level adapts to
-all of these at the cost of a few operations per sample. The passage time is the midpoint of the
-rising and the falling threshold crossings (each interpolated linearly between its two samples).
+all of these at the cost of a few operations per sample. The running level finds the pulses; each
+pulse is then timed by the revolution detector of :mod:`learn.dataset.passage` (the one the sensor
+model references the stored revolutions with): the midpoint of the crossings of the frame's
+baseline + ``threshold_fraction`` x the pulse's own peak, each interpolated linearly between its
+two samples. So a revolution cut here has the reference of the training traces.
 
 The signal is processed in frames of :data:`FRAME` samples at fixed absolute positions, each with
 a look-ahead of the longest passage, so the passages do not depend on how the signal arrives
 (in one piece or in chunks of any size). Per frame: the baseline (median) and the noise (from
 the first differences); runs above ``baseline + threshold_fraction x level`` whose rising edge
-lies in the frame; a run shorter than ``min_pulse_s`` is a spike, longer than ``max_pulse_s`` a
+lies in the frame (their timing: above); a run shorter than ``min_pulse_s`` is a spike, longer than ``max_pulse_s`` a
 standing wheel; the level is the median peak of the last ``level_passages`` passages (at the
 start, of the frame's own pulses). It also marks lost samples (NaN runs), saturated samples and
 spikes (a sample far from the median of itself and its two neighbours).
@@ -24,6 +27,7 @@ from collections import deque
 
 import numpy as np
 
+from ..dataset.passage import crossings
 from .settings import FrontEndSettings
 
 __all__ = ["FRAME", "PassageDetector"]
@@ -129,15 +133,28 @@ class PassageDetector:
         rise, fall = rise[keep], fall[keep]
         if rise.size == 0:
             return {"time": np.empty(0), "duration": np.empty(0), "height": np.empty(0), "clean": np.empty(0, bool)}
-        filled = np.where(fin, x, -np.inf)
-        peak = np.maximum.reduceat(filled, np.ravel(np.column_stack([rise, fall])))[::2]
-        clean = fin[rise - 1] & fin[fall]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t_rise = rise - 1 + (thr - x[rise - 1]) / (x[rise] - x[rise - 1])
-            t_fall = fall - 1 + (x[fall - 1] - thr) / (x[fall - 1] - x[fall])
-        t_rise = np.where(clean, t_rise, rise - 0.5)
-        t_fall = np.where(clean, t_fall, fall - 0.5)
-        return {"time": c0 + 0.5 * (t_rise + t_fall), "duration": t_fall - t_rise, "height": peak - base,
+        out = self._time(x, base, rise, fall)
+        out["time"] = out["time"] + c0
+        return out
+
+    def _time(self, x, base, rise, fall):
+        """Passage times of the runs [rise, fall): the revolution detector of :mod:`learn.dataset.passage`
+        on a window around each pulse (its own peak sets the threshold), as the sensor model references
+        the stored revolutions."""
+        width = fall - rise
+        half = int(2 * width.max()) + 4  # the crossings at the pulse's own level lie within twice its width
+        centre = (rise + fall) // 2
+        at = centre[:, None] + np.arange(-half, half + 1)[None, :]
+        inside = (at >= 0) & (at < len(x))
+        windows = np.where(inside, x[np.clip(at, 0, len(x) - 1)], np.nan)
+        in_run = (at >= rise[:, None]) & (at < fall[:, None])  # the peak is the run's (not a spike beside it)
+        peak = np.argmax(np.where(in_run & np.isfinite(windows), windows, -np.inf), axis=1)
+        own = crossings(windows, base, self.s.threshold_fraction, peak=peak)
+        # a window that misses a crossing (a pulse next to a loss or the buffer's end): the run's own edges
+        t_rise = np.where(own["found"], own["rise"] + centre - half, rise - 0.5)
+        t_fall = np.where(own["found"], own["fall"] + centre - half, fall - 0.5)
+        clean = own["clean"]
+        return {"time": 0.5 * (t_rise + t_fall), "duration": t_fall - t_rise, "height": own["height"],
                 "clean": clean}
 
 

@@ -1,7 +1,9 @@
 """Detections against the truth of a stream: precision, recall and the timing error of the passages.
 
-A detection matches the nearest true passage (``passage_time_s`` of the stream's revolution
-labels) within a quarter of that revolution's period, each at most once. Recall counts the true
+A detection matches the nearest true passage within a quarter of that revolution's period, each at
+most once. The true passage is the stream's reference (``reference_time_s`` of its revolution
+labels: phi = 0 of the dataset's recorded revolutions, the detected passage under
+``sensor.trigger=passage``), or another column (``passage_time_s``: the contact centre). Recall counts the true
 passages that are sought and can be seen: those of revolutions no longer than ``max_period_s``
 (the front end's plausible periods) whose contact pulse (+-20 deg around the passage) is not hit
 by a packet loss (those are ``lost_to_dropouts``). The timing error is the offset of a timed
@@ -21,10 +23,12 @@ PULSE_HALF_WIDTH = 20.0 / 360.0
 
 
 def match_passages(detected_s, truth: pd.DataFrame, events: pd.DataFrame | None, sample_rate_Hz: float,
-                   timed=None, max_period_s: float = 1.5) -> dict:
+                   timed=None, max_period_s: float = 1.5, reference: str | None = None) -> dict:
     """Match detected passage times [s] with one stream's true revolutions (``truth``) and losses (``events``).
 
-    ``timed`` (bool per detection, default all) selects the detections of the timing error.
+    ``timed`` (bool per detection, default all) selects the detections of the timing error;
+    ``reference`` names the truth's column of the true passages (default: ``reference_time_s``,
+    else ``passage_time_s`` for streams made before that column).
 
     Returns ``n_true``, ``n_visible``, ``lost_to_dropouts``, ``n_detected``, ``n_matched``, ``n_recalled``,
     ``precision``, ``recall``, ``timing_error_deg_rms``, ``timing_bias_deg``, the matched
@@ -36,7 +40,9 @@ def match_passages(detected_s, truth: pd.DataFrame, events: pd.DataFrame | None,
     order = np.argsort(det)
     det, timed = det[order], timed[order]
     per_detection = np.full(len(det), np.nan)
-    t = truth["passage_time_s"].to_numpy(float)
+    if reference is None:
+        reference = "reference_time_s" if "reference_time_s" in truth else "passage_time_s"
+    t = truth[reference].to_numpy(float)
     period = (truth["end_time_s"] - truth["start_time_s"]).to_numpy(float)
     period = np.where(np.isfinite(period), period, 2 * np.pi / truth["omega_rad_s"].to_numpy(float))
     ok = np.isfinite(t)

@@ -10,6 +10,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from ..config import check_keys, integer, number
+from ..dataset.passage import THRESHOLD_FRACTION
 
 __all__ = ["FrontEndSettings"]
 
@@ -21,10 +22,11 @@ class FrontEndSettings:
     Attributes
     ----------
     threshold_fraction : float
-        Passage threshold: this fraction of the running peak level above the baseline [-].
-        0.3 crosses the contact pulse on its steep flanks, where the crossing midpoint lies
-        closest to the contact centre (0.0 +- 0.12 deg over the model's operating range; 0.5:
-        -0.02 +- 0.15 deg).
+        Passage threshold: this fraction of the peak level above the baseline [-] (the running
+        level finds the pulses, each pulse's own peak times it: :mod:`learn.dataset.passage`).
+        The default is the sensor model's (:data:`learn.dataset.passage.THRESHOLD_FRACTION`,
+        0.3: the steep flanks of the pulse); another value references the revolutions
+        differently from the training traces (+-0.05 moves the passage by ~0.03 deg).
     level_passages : int
         The running peak level is the median peak of this many last passages [-].
     min_level_ue : float
@@ -52,13 +54,15 @@ class FrontEndSettings:
         Effective rolling radius that turns the wheel's period into a speed when the recording
         has no speed channel [m] (the model tyre: 0.308 m at 4 kN, 230 kPa).
     reference_offset_deg : float
-        Where the contact centre lies after the threshold midpoint [deg of rotation]; the cut
-        grid and the passage times are moved by it. 0: the midpoint is the centre. A tyre's
-        footprint skew moves its pulse: over the model's tyre population the midpoint lies
-        0.46 +- 0.36 deg before the centre (``scripts/calibrate_reference.py``).
+        Where the training traces' phi = 0 lies after the threshold midpoint [deg of rotation];
+        the cut grid and the passage times are moved by it. 0 (by construction) for models
+        trained on ``sensor.trigger=passage`` data, whose revolutions are referenced at this
+        detector's passage. For ``sensor.trigger=contact`` data (phi = 0 at the contact centre)
+        a constant cannot match: the midpoint lies 0.46 +- 0.36 deg before the centre, by the
+        tyre's footprint skew (``scripts/calibrate_reference.py`` measures both).
     """
 
-    threshold_fraction: float = 0.3
+    threshold_fraction: float = THRESHOLD_FRACTION
     level_passages: int = 8
     min_level_ue: float = 300.0
     min_pulse_s: float = 0.0004
