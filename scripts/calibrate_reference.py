@@ -1,4 +1,4 @@
-"""Where the front end's passage reference lies on the model's tyres: against the contact centre and on the stored traces.
+"""Where the front end's passage lies on the model's tyres: from the contact centre and on the stored traces.
 
     python scripts/calibrate_reference.py [--tyres 400] [--seed 1] [--threshold-fraction 0.3] [overrides ...]
 
@@ -37,8 +37,8 @@ def main(argv=None) -> int:
     import numpy as np
 
     from learn.dataset.drive_job import build_drive_job
-    from learn.dataset.passage import passage_angle
     from learn.dataset.generate import compose_drives_config
+    from learn.dataset.passage import passage_angle
     from learn.dataset.sampling import STIFFNESS
     from physics import simulate_batch
 

@@ -11,9 +11,10 @@ reference). The reference is the dataset's ``sensor.trigger``: ``passage`` (defa
 every simulated trace at its own detected passage before the finite differences (the passage moves
 with every parameter), and the remaining shift is the detector's error from the noise
 (:func:`learn.dataset.passage.timing_noise`, ~0.003 deg), the jitter being taken out by the
-trigger; ``contact`` keeps the contact-centred traces with the jitter as the shift. With white gauge noise the Fisher information gives the lowest standard deviation any
-unbiased estimator of the wear can reach from that one trace. With the paper's slip-only brush
-(``--tire paper_exact``) a trace near free rolling says little about the tread (wear acts only
+trigger; ``contact`` keeps the contact-centred traces with the jitter as the shift. With white
+gauge noise the Fisher information gives the lowest standard deviation any unbiased estimator
+of the wear can reach from that one trace. With the paper's slip-only brush (``--tire paper_exact``)
+a trace near free rolling says little about the tread (wear acts only
 through the bristle moment l * tau, Eq. 57, and tau vanishes with the slip); with the default
 kinematic tread shear the bristle lever l also shapes the free-rolling shear (docs/physics.md,
 Sec. 6), so wear stays visible there.

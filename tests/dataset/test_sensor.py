@@ -155,7 +155,7 @@ def test_a_trace_with_a_known_passage_is_shifted_exactly_onto_phi_0():
     clean = np.stack([contact_pulse(c) for c in centres])
     m, lab = SensorModel().apply(clean, np.full(41, 50.0), np.random.default_rng(0), band_limit=60)
     found = np.radians(lab["trigger_shift_deg"])
-    np.testing.assert_allclose(np.degrees(found), np.degrees(centres), rtol=0, atol=4e-3)  # linear crossings, 0.7 deg grid
+    np.testing.assert_allclose(np.degrees(found), np.degrees(centres), rtol=0, atol=4e-3)  # 0.7 deg grid
     peak = contact_pulse(0.0).max()
     exact = np.stack([contact_pulse(c - f) for c, f in zip(centres, found, strict=True)])
     np.testing.assert_allclose(m, exact, rtol=0, atol=1e-6 * peak)  # the shift is exact (float32)

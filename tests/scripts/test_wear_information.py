@@ -58,3 +58,15 @@ def test_script_writes_figure_and_table(tmp_path):
     table = json.loads((tmp_path / "wear_information.json").read_text())
     assert "default data" in table["wear_std_mm"] and 0.0 in table["slip_ratio"]
     assert table["grid_check"]["max_rel_diff"] < 0.1
+
+
+def test_the_bound_follows_the_sensor_trigger():
+    """The default data reference every trace at its passage: the jitter is taken out (the bound does not
+    depend on it); at the contact centre it is a nuisance, and without it the pulse's absolute angle
+    (the passage's offset from the centre, which the footprint sets) carries wear information."""
+    assert wi.SENSOR["trigger"] == "passage"
+    passage = [wi.wear_bound(0.01, jitter_deg=j)[0] for j in (0.0, 0.2, 2.0)]
+    contact = [wi.wear_bound(0.01, jitter_deg=j, trigger="contact")[0] for j in (0.0, 0.2, 2.0)]
+    assert passage[0] == passage[1] == passage[2]
+    assert contact[0] < contact[1] < contact[2]
+    assert contact[0] < passage[0] < contact[2]
