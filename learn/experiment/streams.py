@@ -12,7 +12,9 @@ the per-trace CNN and the fitted drive estimators (:func:`learn.experiment.drive
    segmented revolutions in the first ``duration_s`` and, with the same CNN and estimator, from
    the dataset's own recorded revolutions of the same drives over the same time (the ideal
    traces: the per-trace sensor model, referenced by its ``sensor.trigger``), and compares: RMSE and
-   90 % coverage of both against the truth, and the RMSE between the two estimates;
+   90 % coverage of both against the truth, and the RMSE between the two estimates; diagnostics
+   (``by_estimator``): the segmented revolutions moved onto the true reference, those nearest the
+   ideal traces' times (the same operating points), and those with the ideal traces' true speed;
 3. reports the front end's throughput over all streams (seconds of signal per second of
    processing, one process; a figure of the run, not a benchmark).
 
@@ -73,6 +75,25 @@ def shift_traces(traces: np.ndarray, deg) -> np.ndarray:
     return np.fft.irfft(X, n=traces.shape[1], axis=1)
 
 
+def _nearest(drive, t, ideal_drive, ideal_t, within_s: float = 0.5):
+    """For each ideal trace (drive, time [s]) the segmented revolution of its drive nearest in time, if within
+    ``within_s``: (indices into the segmented arrays, indices of those ideal traces)."""
+    near, which = [], []
+    for d in np.unique(ideal_drive):
+        mine = np.flatnonzero(drive == d)
+        if mine.size == 0:
+            continue
+        mine = mine[np.argsort(t[mine])]
+        j = np.flatnonzero(ideal_drive == d)
+        k = np.clip(np.searchsorted(t[mine], ideal_t[j]), 1, max(mine.size - 1, 1))
+        k = np.where(np.abs(t[mine][k - 1] - ideal_t[j]) <= np.abs(t[mine][np.minimum(k, mine.size - 1)] - ideal_t[j]),
+                     k - 1, np.minimum(k, mine.size - 1))
+        ok = np.abs(t[mine][k] - ideal_t[j]) <= within_s
+        near.append(mine[k[ok]])
+        which.append(j[ok])
+    return (np.concatenate(near), np.concatenate(which)) if near else (np.empty(0, int), np.empty(0, int))
+
+
 def _compare(a: pd.DataFrame, b: pd.DataFrame) -> float:
     both = a.merge(b, on="drive_id", suffixes=("", "_b"))
     return float(np.sqrt(np.mean((both["tread_depth_mm"] - both["tread_depth_mm_b"]) ** 2)))
@@ -109,7 +130,7 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
             err = m["detection_error_deg"][used][keep]
             parts.append((seg.traces[keep], r.loc[used, "speed_kmh"].to_numpy()[keep],
                           np.full(keep.sum(), rec.pressure_kPa), np.full(keep.sum(), rec.drive_id),
-                          np.nan_to_num(err)))
+                          np.nan_to_num(err), r.loc[used, "passage_time_s"].to_numpy()[keep]))
     err = np.concatenate(errors) if errors else np.empty(0)
     off = np.concatenate(centre) if centre else np.empty(0)
     out = {"detection_precision": totals["n_matched"] / max(totals["n_detected"], 1),
@@ -124,15 +145,24 @@ def evaluate_streams(path, net, fitted: dict, heldout_levels_mm: dict, *, durati
            "dataset": str(ds.path), "duration_s": duration_s}
     if not parts:
         raise ValueError(f"{ds.path} has no stream of a tyre at the held-out levels {held} mm")
-    strain, speed, pressure, drive, err = (np.concatenate(x) for x in zip(*parts, strict=True))
+    strain, speed, pressure, drive, err, at = (np.concatenate(x) for x in zip(*parts, strict=True))
     truth = streams.revolutions.groupby("drive_id")["tread_depth_mm"].first()
     lab = ds.labels
     rows = np.flatnonzero(lab["drive_id"].isin(np.unique(drive)).to_numpy() & (lab["time_s"].to_numpy() < duration_s))
+    near, ideal_row = _nearest(drive, at, lab["drive_id"].to_numpy()[rows], lab["time_s"].to_numpy()[rows])
     variants = {
         "streams": _estimate(net, fitted, strain, pressure, speed, drive, truth),
         # the same cut revolutions moved onto the true reference (reference_time_s: the dataset's phi = 0):
         # what the cut costs besides the reference
         "streams_true_reference": _estimate(net, fitted, shift_traces(strain, err), pressure, speed, drive, truth),
+        # the segmented revolutions nearest the ideal traces' times (the same operating points, one per
+        # recorded revolution): what the revolution set costs; then with the ideal traces' true speed as the
+        # CNN's input (the streams' comes from the passages): what the speed source costs
+        "streams_at_ideal_times": _estimate(net, fitted, strain[near], pressure[near], speed[near], drive[near],
+                                            truth),
+        "streams_at_ideal_times_true_speed": _estimate(net, fitted, strain[near], pressure[near],
+                                                       lab["speed_kmh"].to_numpy()[rows][ideal_row], drive[near],
+                                                       truth),
         "ideal": _estimate(net, fitted, ds.strain[rows], lab["pressure_kPa"].to_numpy()[rows],
                            lab["speed_kmh"].to_numpy()[rows], lab["drive_id"].to_numpy()[rows], truth)}
     best = fitted["estimator"]

@@ -40,10 +40,12 @@ def test_the_stream_section_has_its_figures(evaluated):
     assert set(STREAM_KEYS) <= set(res)
     assert res["n_streams"] == 8 and res["n_drives"] == 3  # detection on every stream, estimates on held-out tyres
     assert res["detection_precision"] > 0.99 and res["detection_recall"] > 0.99
-    assert 0 < res["timing_error_deg_rms"] < 2 and res["realtime_factor"] > 0
+    assert 0 < res["timing_error_deg_rms"] < 0.1 and res["realtime_factor"] > 0  # against the passage reference
+    assert res["trigger"] == "passage" and res["timing_error_vs_contact_centre_deg_rms"] > res["timing_error_deg_rms"]
     assert res["estimator"] == fitted["estimator"]
     for name in ("fusion", "learned"):
         by = res["by_estimator"][name]
-        assert set(by) == {"streams", "streams_true_reference", "ideal"}
+        assert set(by) == {"streams", "streams_true_reference", "streams_at_ideal_times",
+                           "streams_at_ideal_times_true_speed", "ideal"}
         assert np.isfinite(by["streams"]["rmse_vs_ideal_mm"]) and 0 <= by["ideal"]["coverage_90"] <= 1
     assert res["revolutions_per_drive"] > res["ideal_revolutions_per_drive"]  # every revolution vs 1 Hz records
