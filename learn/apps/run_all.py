@@ -43,6 +43,10 @@ from ..cli import EXTRAS, require
 
 COMMAND = "treadwear-run"
 MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
+#: What ``make run`` trains: one CNN, the Gaussian-NLL head trained with the beta-NLL (its means
+#: are as good as the MSE CNN's, conf/model/cnn_nll.yaml), serving the per-trace headline, the
+#: exported cnn.onnx and the drive models; ``--models cnn ...`` adds the MSE CNN for comparison.
+DEFAULT_MODELS = ("cnn_nll", "ridge", "gpr", "svr", "gbt")
 FLEET = "fleet=passenger_205_55r16"
 #: Drives of tyres outside the training spread (model mismatch): tyre-to-tyre stiffness spread,
 #: footprint shape ranges, gauge gain error and noise doubled; tyres at the held-out levels only.
@@ -142,7 +146,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog=COMMAND, description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data-dir", default="data/strain-default", help="dataset directory")
-    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
+    ap.add_argument("--models", nargs="+", default=list(DEFAULT_MODELS), choices=MODELS)
     ap.add_argument("--drives-dir", default="data/drives-heldout",
                     help="drive dataset for the drive-level evaluation ('none': skip it); the fitting "
                          "drives are <dir>/../drives-train, the mismatch drives <dir>-mismatch")

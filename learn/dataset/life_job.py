@@ -28,7 +28,7 @@ from .schema import load_life
 __all__ = ["LIFE_ALGORITHM_VERSION", "LIFE_LABEL_COLUMNS", "LifeJob", "build_life_job", "CARD_BIN_MM"]
 
 #: Bumped whenever the same life config would give other bytes (part of the plan hash).
-LIFE_ALGORITHM_VERSION = 1
+LIFE_ALGORITHM_VERSION = 2  # 2: the conforming contact and the passage trigger of the drives it is made of
 #: Every label column of a life dataset with its unit.
 LIFE_LABEL_COLUMNS = {**{k: v for k, v in DRIVE_LABEL_UNITS.items() if k not in ("wear_level", "wear_mm",
                                                                                  "tread_depth_mm")},
