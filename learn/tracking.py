@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import time
 import warnings
 from pathlib import Path
 
@@ -138,7 +139,13 @@ def experiment_id(name: str, artifact_location: str | None = None) -> str:
     if experiment is not None:
         return experiment.experiment_id
     location = Path(artifact_location).resolve().as_uri() if artifact_location else None
-    return mlflow.create_experiment(name, artifact_location=location)
+    try:
+        return mlflow.create_experiment(name, artifact_location=location)
+    except mlflow.exceptions.MlflowException:  # created meanwhile by a step running beside this one
+        experiment = mlflow.get_experiment_by_name(name)
+        if experiment is None:
+            raise
+        return experiment.experiment_id
 
 
 def params(cfg) -> dict:
@@ -203,12 +210,24 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
                                        name=manifest["name"], digest=manifest["dataset_sha256"][:32])
 
 
+def _log_input(dataset, context: str) -> None:
+    """``mlflow.log_input``, once more if a run beside this one registered the same dataset
+    between MLflow's lookup and its insert (a unique-key error of the store; the retry links it)."""
+    import mlflow
+
+    with _quiet():
+        try:
+            mlflow.log_input(dataset, context=context)
+        except mlflow.exceptions.MlflowException:
+            time.sleep(0.5)
+            mlflow.log_input(dataset, context=context)
+
+
 def log_dataset_input(dataset, context: str = "training") -> None:
     """Link a :class:`learn.dataset.StrainDataset` (and its manifest) to the active run."""
     import mlflow
 
-    with _quiet():
-        mlflow.log_input(mlflow_dataset(dataset.path, dataset.labels, dataset.manifest), context=context)
+    _log_input(mlflow_dataset(dataset.path, dataset.labels, dataset.manifest), context)
     manifest = Path(dataset.path) / "manifest.json"
     if manifest.exists():
         mlflow.log_artifact(str(manifest), artifact_path="dataset")
@@ -257,8 +276,7 @@ def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacar
         mlflow.set_tags({"dataset.path": str(out.resolve()), "dataset.sha256": manifest["dataset_sha256"],
                          "dataset.plan_hash": job.plan_hash,
                          "git_commit": str(manifest["generator"].get("git_commit"))})
-        with _quiet():
-            mlflow.log_input(mlflow_dataset(out, labels, manifest), context="generation")
+        _log_input(mlflow_dataset(out, labels, manifest), "generation")
         mlflow.log_artifact(str(figure), artifact_path="figures")
         mlflow.log_artifact(str(datacard))
         manifest["mlflow"] = {"tracking_uri": uri, "experiment_id": exp, "run_id": run.info.run_id}

@@ -33,10 +33,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..cli import EXTRAS, require
@@ -125,21 +125,47 @@ def _app(name: str) -> list[str]:
 
 #: (step, wall seconds, CPU seconds of its processes) of every step run so far (the closing table).
 TIMINGS: list[tuple[str, float, float]] = []
+#: Steps run side by side on a 2-core machine: the generation jobs (one worker each) and the
+#: feature models (one thread each) are mostly serial work, so two at a time keep both cores busy
+#: where one job with two workers would leave one idle in its start-up, finalising and last shard.
+SLOTS = 2
+ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
-def _children_cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
+def _step(cmd: list[str], step: str | None, env: dict | None) -> int:
+    shown = " ".join(cmd[2:]).replace("learn.apps.", "treadwear-") if cmd[1:2] == ["-m"] else " ".join(cmd)
+    print("+", shown, flush=True)
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=None if env is None else {**os.environ, **env})
+    _, status, usage = os.wait4(proc.pid, 0)  # the step's own CPU seconds, its workers' included
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    TIMINGS.append((step or shown.split()[0], time.perf_counter() - t0, usage.ru_utime + usage.ru_stime))
+    if proc.returncode != 0:
+        print(f"step failed ({proc.returncode}): {shown}", file=sys.stderr, flush=True)
+    return proc.returncode
 
 
 def _run(cmd: list[str], step: str | None = None) -> None:
-    shown = " ".join(cmd[2:]).replace("learn.apps.", "treadwear-") if cmd[1:2] == ["-m"] else " ".join(cmd)
-    print("+", shown, flush=True)
-    t0, c0 = time.perf_counter(), _children_cpu_s()
-    done = subprocess.run(cmd)
-    if done.returncode != 0:
-        sys.exit(f"step failed ({done.returncode}): {shown}")
-    TIMINGS.append((step or shown.split()[0], time.perf_counter() - t0, _children_cpu_s() - c0))
+    if _step(cmd, step, None) != 0:
+        sys.exit(f"step failed: {step or cmd[2:4]}")
+
+
+def _init_store(uri: str) -> None:
+    """Create the tracking store's tables once, in this process, before steps run side by side
+    (two processes migrating a new sqlite file at the same moment would collide)."""
+    from ..tracking import check_store
+
+    check_store(uri, "--tracking-uri")
+
+
+def _run_side_by_side(steps: list[tuple[list[str], str]], env: dict | None = None) -> None:
+    """Run (command, step) pairs :data:`SLOTS` at a time, longest first as listed; exit after
+    all have ended if any failed (the results of the others stay: generation resumes)."""
+    with ThreadPoolExecutor(max_workers=SLOTS) as pool:
+        codes = list(pool.map(lambda s: _step(*s, env), steps))
+    failed = [step for (_, step), code in zip(steps, codes) if code != 0]
+    if failed:
+        sys.exit(f"steps failed: {', '.join(failed)}")
 
 
 def main(argv=None) -> int:
@@ -164,9 +190,10 @@ def main(argv=None) -> int:
     job = os.environ.setdefault(JOB_ID_ENV, new_job_id())  # inherited by every step
     data = Path(args.data_dir)
     t0 = time.perf_counter()
+    steps = []  # generation: every dataset not yet complete, two jobs at a time, one worker each
     if not (data / "manifest.json").exists():
-        _run([*_app("generate"), f"out_dir={data}", "progress=false",
-              f"mlflow.tracking_uri={uri}", *args.generate], step=f"generate {data.name}")
+        steps.append(([*_app("generate"), f"out_dir={data}", "progress=false", "workers=1",
+                       f"mlflow.tracking_uri={uri}", *args.generate], f"generate {data.name}"))
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
     if drives is not None:
         train_levels, heldout = wear_split()
@@ -179,26 +206,33 @@ def main(argv=None) -> int:
                     *(f"fleet.wheel_positions.{w}=0" for w in held_wheels))
         jobs = [(fit, (*DRIVES_TRAIN, *not_held, _levels(train_levels))),
                 (drives, (*DRIVES_HELDOUT, _levels(heldout))),
+                (drives.with_name("life-heldout"), LIFE),
                 (mismatch, (*MISMATCH, _levels(heldout))),
                 (stream, (*DRIVES_STREAM, _levels(heldout)))]
         jobs += [(invariance[k], (*INVARIANCE, *_only(*car, classes), _levels(heldout)))
                  for k, car in INVARIANCE_CARS.items()]
-        jobs.append((drives.with_name("life-heldout"), LIFE))
         for out, overrides in jobs:
             if not (out / "manifest.json").exists():
                 config = "generate_life" if out.name.startswith("life") else "generate_drives"
-                _run([*_app("generate"), "--config-name", config, f"out_dir={out}",
-                      *overrides, "progress=false", f"mlflow.tracking_uri={uri}"], step=f"generate {out.name}")
+                steps.append(([*_app("generate"), "--config-name", config, f"out_dir={out}", *overrides,
+                               "progress=false", "workers=1", f"mlflow.tracking_uri={uri}"], f"generate {out.name}"))
+    if steps and steps[0][1] == f"generate {data.name}":  # beside the two large drive sets, not before
+        steps.insert(min(2, len(steps) - 1), steps.pop(0))
+    if len(steps) > 1:  # the store and its experiments exist before steps write to it side by side
+        _init_store(uri)
+    _run_side_by_side(steps)
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
               "experiment=default"]
-    run_dirs = []
-    for name in args.models:
-        run_dir = base / f"train_{name}"
-        _run([*_app("train"), f"model={name}", f"hydra.run.dir={run_dir}", *common,
-              *args.train], step=f"train {name}")
-        run_dirs.append(str(run_dir))
+    run_dirs = {name: base / f"train_{name}" for name in args.models}
+    train = {name: [*_app("train"), f"model={name}", f"hydra.run.dir={run_dirs[name]}", *common, *args.train]
+             for name in args.models}
+    for name in [n for n in args.models if n.startswith("cnn")]:  # the CNNs use both cores
+        _run(train[name], step=f"train {name}")
+    _run_side_by_side([([*train[n], "torch_threads=1"], f"train {n}") for n in args.models if not n.startswith("cnn")],
+                      env=ONE_THREAD)
+    run_dirs = [str(run_dirs[n]) for n in args.models]
     _run([*_app("evaluate"), f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
           f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
