@@ -1,0 +1,33 @@
+"""treadwear-run's step runner: side-by-side steps, failures, per-step CPU seconds."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from learn.apps import run_all
+
+
+def _py(code: str) -> list[str]:
+    return [sys.executable, "-c", code]
+
+
+def test_a_failed_step_is_named_after_the_others_have_finished(tmp_path):
+    done = tmp_path / "done"
+    steps = [(_py("import sys; sys.exit(3)"), "bad"),
+             (_py(f"import time, pathlib; time.sleep(0.3); pathlib.Path({str(done)!r}).write_text('x')"), "good")]
+    with pytest.raises(SystemExit, match="steps failed: bad$"):
+        run_all._run_side_by_side(steps)
+    assert done.read_text() == "x"  # the step beside the failure ran to its end
+
+
+def test_the_steps_environment_and_cpu_seconds(tmp_path):
+    out = tmp_path / "threads"
+    burn = (f"import os, pathlib; pathlib.Path({str(out)!r}).write_text(os.environ['OMP_NUM_THREADS']); "
+            "sum(range(10**7))")
+    run_all.TIMINGS.clear()
+    run_all._run_side_by_side([(_py(burn), "burn")], env=run_all.ONE_THREAD)
+    assert out.read_text() == "1"
+    (step, wall, cpu), = run_all.TIMINGS
+    assert step == "burn" and cpu > 0.05 and wall > 0  # the child's own CPU time, not the parent's
