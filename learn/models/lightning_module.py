@@ -7,7 +7,9 @@ to the power beta, held constant in the gradient (beta-NLL, Seitzer et al., ICLR
 beta = 0 the plain NLL, whose mean gradient (mu - y) / sigma^2 starves the hard samples of
 the fit; with beta = 1 the mean is fitted with the MSE's gradient while the second head still
 learns the variance, so one network serves as the point estimator and gives the per-trace
-standard deviations the drive models need. The epoch RMSEs [target units] are accumulated by ``torchmetrics``
+standard deviations the drive models need. The weight is a training device: ``val/loss``
+(early stopping, the best checkpoint) stays the plain NLL, whose scale does not drift with the
+variance head as the weighted loss's does. The epoch RMSEs [target units] are accumulated by ``torchmetrics``
 over every sample of the epoch (the root of the epoch's mean squared error, not a mean of
 per-batch RMSEs) and synchronised across processes under DDP.
 """
@@ -75,8 +77,8 @@ class WearCNN(L.LightningModule):
             per = sq
         else:
             per = 0.5 * (log_var + sq * torch.exp(-log_var) + math.log(2 * math.pi))
-            if self.nll_beta > 0:
-                per = per * torch.exp(self.nll_beta * log_var.detach())
+            if self.nll_beta > 0 and stage == "train":  # validation keeps the plain NLL: a proper
+                per = per * torch.exp(self.nll_beta * log_var.detach())  # score for stopping and the checkpoint
         loss = (per.mean(0) * self.target_weights).sum() / self.target_weights.sum()
         # Epoch means, reduced over DDP processes once per epoch (no per-step communication).
         self.log(f"{stage}/loss", loss, prog_bar=True, on_epoch=True, on_step=False,
