@@ -38,7 +38,9 @@ FREE_ROLLING, SLIPPING, SLIP_ONLY = 0, 1, 2  # the modes of physics.kernels.conf
 
 __all__ = ["solve_conforming"]
 
-_STORED = ("mu", "slide", "q", "rho", "q_w", "x_le", "x_te", "overflow", "LU", "piv", "sig")
+_STORED = ("mu", "slide", "q", "rho", "q_w", "x_le", "x_te", "overflow")
+#: Per-trace arrays that row restriction shares instead of copying (the kernel reads row ``rows[b]``).
+_SHARED = ("A", "A_K", "LU", "piv", "sig")
 #: After the vertical start the coupled stages use a grid of _GRID_REACH times its farthest
 #: contact edge plus _GRID_MARGIN points (rounded up to 4); a contact that outgrows it is solved again.
 _GRID_REACH, _GRID_MARGIN = 1.15, 6
@@ -137,6 +139,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         tol=(SHEAR_TOL * Fz[:, 0] / (2 * a * k_x))[:, None], tol_q=CONTACT_TOL * Fz[:, 0] / (2 * a),
         mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0, first_step=np.ones(B, bool),
         slide=np.zeros(q.shape), mu_s_used=_vec(p["mu_s"], B), mu_d=mu_d, kappa=kappa, stored=_STORED,
+        rows=np.arange(B), shared=_SHARED,
     )
     prob.D_of = D_of
     prob.plain_fallback = False  # Anderson throughout: the contact's coupling can turn the plain map away
@@ -196,7 +199,7 @@ class _Maps:
         res_q = np.empty(B)
         conforming_step(mode, W, Kp, np.ascontiguousarray(Cr), np.ascontiguousarray(Ci), r.q, r.rho,
                         r.q_w, r.Fz, r.R0, r.k_t, r.k_x, r.z_t, r.mu, r.first_step, r.mu_s_used, r.mu_d, r.kappa,
-                        r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left, g.t, g.inv_S, g.i4, g.w4,
+                        r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left, g.t, g.inv_S, g.i4, g.w4,
                         INNER_GAIN, r.tol_q,
                         INNER_MAX, out, r.slide, r.x_le, r.x_te, r.overflow, res_q, step)
         ok = res_q <= r.tol_q

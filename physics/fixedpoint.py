@@ -9,6 +9,7 @@ map may update (mu, slide, contact pressure, ...). docs/physics.md, Sec. 6.4.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .shear import BristleField
 
@@ -23,7 +24,8 @@ _STATIC_FRICTION_STEPS = (0.9, 0.75, 0.5, 0.25, 0.0)
 class Rows:
     """Per-trace arrays of a coupled problem; ``take`` restricts them to some traces.
 
-    ``stored`` names the arrays that a finished trace writes back into the full problem.
+    ``stored`` names the arrays that a finished trace writes back into the full problem;
+    ``shared`` (optional) those that restriction passes on whole, to be indexed by ``rows``.
     """
 
     def __init__(self, **arrays):
@@ -31,12 +33,15 @@ class Rows:
 
     def take(self, rows):
         out = Rows()
+        shared = self.__dict__.get("shared", ())
         for k, v in self.__dict__.items():
-            if k == "D_of":
+            if k in shared:
+                out.__dict__[k] = v
+            elif k == "D_of":
                 out.D_of = v.take(rows)
             elif isinstance(v, BristleField):
                 out.__dict__[k] = v.take(rows)
-            elif isinstance(v, (list, tuple)) and k != "stored":
+            elif isinstance(v, (list, tuple)) and k not in ("stored", "shared"):
                 out.__dict__[k] = type(v)(x[rows] for x in v)
             elif v is None or isinstance(v, (str, tuple, bool, int, float)):  # "stored" names, flags
                 out.__dict__[k] = v
@@ -112,12 +117,16 @@ def anderson(step, prob, x, what):
     rows = np.arange(B)
     r = prob
     f_prev = g_prev = r_prev = None
-    plain = np.zeros((B, 1), bool)
+    plain = np.zeros(B, bool)
     finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
+    fallback = bool(getattr(prob, "plain_fallback", True))
     for it in range(MAX_ITER):
         g, row_ok = step(r, x)
-        f = g - x
-        res = np.maximum(f.max(axis=1), -f.min(axis=1)).astype(float) / r.tol[:, 0]
+        if f_prev is None:  # plain step; f = g - x kept for the next mixing
+            f_prev, g_prev, r_prev = np.empty_like(g), g, np.zeros(B)
+        res = np.empty(x.shape[0])
+        x_new = np.empty_like(g)
+        _mix(g, x, f_prev, g_prev, r.tol[:, 0], it > 0, fallback, plain, r_prev, res, x_new)
         done = row_ok & (res <= 1.0)
         new = done & ~finished
         if new.any():
@@ -126,22 +135,9 @@ def anderson(step, prob, x, what):
             finished |= new
             if finished.all():
                 return out, it + 1, np.zeros(B, bool)
-        if r_prev is not None and getattr(prob, "plain_fallback", True):
-            plain[:, 0] |= res > 0.5 * r_prev
-        if f_prev is None:
-            x = g
-        else:
-            df = f_prev
-            np.subtract(f, f_prev, out=df)
-            num = np.einsum("ij,ij->i", f, df)[:, None]
-            den = np.einsum("ij,ij->i", df, df)[:, None]
-            gamma = np.where((den > 0) & ~plain, num / np.where(den > 0, den, 1.0), 0.0).astype(x.dtype)
-            x = g_prev
-            np.subtract(g, g_prev, out=x)
-            x *= -gamma
-            x += g
+        x = x_new
         x[finished] = g[finished]
-        f_prev, g_prev, r_prev = f, g, res
+        g_prev, r_prev = g, res
         if finished.any() and (np.count_nonzero(finished) > 0.3 * finished.size or it >= 6):
             keep = ~finished
             rows, r, x, f_prev, g_prev, r_prev, plain, finished = (
@@ -156,6 +152,32 @@ def anderson(step, prob, x, what):
     failed = np.zeros(B, bool)
     failed[rows[left & ~floor]] = True
     return out, MAX_ITER, failed
+
+
+@njit(cache=True)
+def _mix(g, x, f, g_prev, tol, mixing, fallback, plain, r_prev, res, x_new):
+    """One Anderson(1) update per row, fused: f = g - x (into ``f``, which holds f_prev on entry),
+    ``res`` = max |f| / tol, ``plain`` |= res > r_prev / 2 (with ``fallback``), and ``x_new`` =
+    g - gamma (g - g_prev), gamma = <f, df> / <df, df> (0 for a plain row or without ``mixing``)."""
+    B, G = g.shape
+    for b in range(B):
+        num = 0.0
+        den = 0.0
+        big = 0.0
+        for j in range(G):
+            fj = g[b, j] - x[b, j]
+            if mixing:
+                dfj = fj - f[b, j]
+                num += fj * dfj
+                den += dfj * dfj
+            f[b, j] = fj
+            big = max(big, abs(fj))
+        res[b] = big / tol[b]
+        if mixing and fallback and res[b] > 0.5 * r_prev[b]:
+            plain[b] = True
+        gamma = num / den if mixing and den > 0.0 and not plain[b] else 0.0
+        for j in range(G):
+            x_new[b, j] = g[b, j] - gamma * (g[b, j] - g_prev[b, j])
 
 
 def _anderson_m(step, prob, x, depth):

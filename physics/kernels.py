@@ -257,7 +257,7 @@ def _matvec(A, z, out):
 
 @njit(cache=True)
 def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa,
-                    A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
+                    rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
                     g, slide, x_le, x_te, overflow, res_q, step):
     """Everything between two ring solutions, for every trace (rows b) of a block.
 
@@ -266,8 +266,10 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     ``mu``, ``first``. Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
     bristle deflection), ``slide``, ``x_le``, ``x_te``, ``overflow``, ``res_q`` (the contact's
     exact residual) and ``step`` (mu's Newton step; 0 unless free rolling). ``mode`` VERTICAL does
-    the contact and its edges only. ``LU`` (B, m+1, m+1), ``piv`` (B, m+1) and ``sig`` (B, 3) hold
-    each trace's factored Newton matrix for its contact points (sig[:, 0] = -2: none yet).
+    the contact and its edges only. ``A``, ``A_K`` (the preconditioner, :func:`physics.conforming.
+    preconditioner`), ``LU`` (., m+1, m+1), ``piv`` (., m+1) and ``sig`` (., 3), each trace's
+    factored Newton matrix for its contact points (sig[:, 0] = -2: none yet), are those of row
+    ``rows[b]``: the fixed point drops finished traces without copying them.
     """
     B, G = W.shape
     m = A.shape[1]
@@ -289,10 +291,11 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     dedmu = np.empty(G)
     dK = np.empty(G)
     for b in range(B):
-        Ab = A[b]
+        rb = rows[b]
+        Ab = A[rb]
         # Newton step with the exact ring, then on the coarse ring update (physics.conforming).
         res0, rho1 = _newton(W[b], q[b], rho[b], Fz[b], R0[b], kt[b], Ab, sec, dx, left, t, inv_S, i4, w4,
-                             q_new, q_w[b], LU[b], piv[b], sig[b], rhs, Az, T, v)
+                             q_new, q_w[b], LU[rb], piv[rb], sig[rb], rhs, Az, T, v)
         res_q[b] = res0
         goal = max(gain * res0, tol_q[b])
         res_prev = res0
@@ -302,7 +305,7 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
             for j in range(G):
                 Wc[j] = W[b, j] + _interp(Az, i4, w4, j)
             res, rho2 = _newton(Wc, q_new, rho1, Fz[b], R0[b], kt[b], Ab, sec, dx, left, t, inv_S, i4, w4,
-                                q_tmp, qw_tmp, LU[b], piv[b], sig[b], rhs, Az, T, v)
+                                q_tmp, qw_tmp, LU[rb], piv[rb], sig[rb], rhs, Az, T, v)
             if res > res_prev:  # the coarse ring update no longer helps (far from the solution): stop
                 break
             for j in range(G):
@@ -314,7 +317,7 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
         # The ring after the Newton steps (coarse update): W for the edges, K for the tip path.
         _coarse_change(q_new, q[b], left, t, inv_S, z)
         _matvec(Ab, z, Az)
-        _matvec(A_K[b], z, AzK)
+        _matvec(A_K[rb], z, AzK)
         j0 = -1
         j1 = -1
         for j in range(G):
