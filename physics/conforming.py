@@ -33,7 +33,7 @@ import numpy as np
 from .bases import contact_synthesis, vertical_projection
 from .ring import modal_stiffness
 
-__all__ = ["CONTACT_TOL", "ContactGrid", "preconditioner", "window_half_length", "initial_pressure",
+__all__ = ["CONTACT_TOL", "ContactGrid", "contact_grid", "preconditioner", "window_half_length", "initial_pressure",
            "solve_vertical", "final_pressure", "newton_factors", "INNER_GAIN", "INNER_MAX"]
 
 #: Convergence of the contact: largest Winkler residual |k_t max(0, delta) - q| over F_z / (2a) [-].
@@ -114,6 +114,18 @@ class ContactGrid:
         out = np.concatenate([C.real, -C.imag], axis=1) @ self.synthesis
         G = self.x.size
         return out[:, :G], out[:, G:]
+
+
+def contact_grid(key, R, n_modes):
+    """:class:`ContactGrid` of ``key``, shared by the blocks of one ring radius R [m] (read only)."""
+    if np.ndim(R) == 0:
+        return _cached_grid(key, float(R), n_modes)
+    return ContactGrid(key, R, n_modes)
+
+
+@lru_cache(maxsize=64)
+def _cached_grid(key, R, n_modes):
+    return ContactGrid(key, R, n_modes)
 
 
 @lru_cache(maxsize=32)

@@ -16,6 +16,7 @@ Unit-free block kernels: (B, 1) columns and (B, G) grids, SI in and out, no loop
 
 from __future__ import annotations
 
+
 import numpy as np
 
 from .bases import forces_from_transform, lo_hi_weights, transform
@@ -23,7 +24,7 @@ from .conforming import (
     CONTACT_TOL,
     INNER_GAIN,
     INNER_MAX,
-    ContactGrid,
+    contact_grid,
     final_pressure,
     newton_factors,
     preconditioner,
@@ -44,6 +45,9 @@ _SHARED = ("A", "A_K", "LU", "piv", "sig")
 #: After the vertical start the coupled stages use a grid of _GRID_REACH times its farthest
 #: contact edge plus _GRID_MARGIN points (rounded up to 4); a contact that outgrows it is solved again.
 _GRID_REACH, _GRID_MARGIN = 1.15, 6
+#: The coupled stages run in up to _GROUPS groups of at least _GROUP_MIN traces of similar contact
+#: length (the start's), each on its own grid: per-trace work is proportional to the grid's length.
+_GROUPS, _GROUP_MIN = 4, 256
 #: The free-rolling stage stops at this many times the tolerances: it serves R_e (within 1e-9 of
 #: itself there) and the start of the slipping stage, which converges everything to the tolerances.
 _FREE_LOOSE = 30.0
@@ -74,10 +78,11 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
         ``slide`` weights (B, G), ``rho`` hub drop, ``x_le``, ``x_te`` contact edges [m],
         ``rolling_radius`` R_e and ``omega`` [rad/s], ``mu_s_used`` (B, 1), ``overflow`` (B,)
         where the contact reached the grid's ends, ``iterations`` and ``key``, the grid of the
-        arrays (the start's grid cut to the contact, see _GRID_REACH).
+        arrays (the start's grid cut to the widest contact, see _GRID_REACH; narrower groups' arrays
+        are zero beyond their own grids, see _GROUPS).
     """
     R = p["R"]
-    grid = ContactGrid(key, R, nm)
+    grid = contact_grid(key, R, nm)
     B, N1 = c["load_N"].shape[0], nm + 1
     D_of = dynamic_stiffness_of_speed(p, c["pressure_Pa"], np.arange(N1))
     V, R0v = _vec(c["speed_mps"], B), _vec(R0, B)
@@ -85,31 +90,49 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
     D0 = D_of((V / R0v)[:, None])
     start = solve_vertical(grid, D0, c["load_N"], R0v[:, None], k_t[:, None], a_start)
     ok = ~start[-1]
-    if ok.any():  # the coupled stages on a grid just past the contacts of the start: a shorter grid
-        reach = np.max(np.maximum(start[-3][ok], -start[-2][ok]))
-        half = -(-(int(np.ceil(_GRID_REACH * reach / grid.dx)) + _GRID_MARGIN) // 4) * 4
-        if half < (key[2] - 1) // 2:
-            cut = (key[2] - 1) // 2 - half
-            key = (-half * key[1], key[1], 2 * half + 1)
-            grid = ContactGrid(key, R, nm)
-            A, A_K = preconditioner(grid, D0)
-            start = [start[0][:, cut:cut + key[2]].copy(), start[1], A, A_K, *newton_factors(B, A.shape[1]),
-                     *start[-3:]]
-    out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, key[2])), "tau": np.zeros((B, key[2])),
-           "slide": np.zeros((B, key[2])), "overflow": ~ok, "iterations": (0, 0), "key": key}
+    reach = np.maximum(start[-3], -start[-2])  # the start's farthest contact edge [m] (B,)
+    rows = np.flatnonzero(ok)
+    # The coupled stages in groups of similar contacts, each on a grid just past its contacts.
+    groups = np.array_split(rows[np.argsort(reach[rows], kind="stable")],
+                            max(1, min(_GROUPS, rows.size // _GROUP_MIN)))
+    out_half = _grid_half(reach[rows].max(), grid.dx, key) if rows.size else (key[2] - 1) // 2
+    G = 2 * out_half + 1
+    out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, G)), "tau": np.zeros((B, G)),
+           "slide": np.zeros((B, G)), "overflow": ~ok, "iterations": (0, 0),
+           "key": (-out_half * key[1], key[1], G)}
     for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used"):
         out[k] = np.full((B, 1), np.nan)
-    if ok.any():  # a contact that reached the grid's ends is solved again on a wider grid (block.py)
-        rows = np.flatnonzero(ok)
-        sub = _coupled(_rows(p, rows), {k: v[rows] for k, v in c.items()}, grid,
-                       l_cur[rows] if np.ndim(l_cur) else l_cur,
-                       R0v[rows], D_of.take(rows), D0[rows], [v[rows] for v in start[:-1]])
+    for grp in groups:  # a contact that reached the grid's ends is solved again on a wider grid (block.py)
+        if not grp.size:
+            continue
+        half = _grid_half(reach[grp].max(), grid.dx, key)
+        cut = (key[2] - 1) // 2 - half
+        sub_key = (-half * key[1], key[1], 2 * half + 1)
+        sub_grid = contact_grid(sub_key, R, nm) if cut else grid
+        if cut:
+            A, A_K = preconditioner(sub_grid, D0[grp])
+            factors = newton_factors(grp.size, A.shape[1])
+        else:
+            A, A_K, *factors = (v[grp] for v in start[2:7])
+        sub_start = [start[0][grp, cut:cut + sub_key[2]], start[1][grp], A, A_K, *factors, start[-3][grp],
+                     start[-2][grp]]
+        sub = _coupled(_rows(p, grp), {k: v[grp] for k, v in c.items()}, sub_grid,
+                       l_cur[grp] if np.ndim(l_cur) else l_cur, R0v[grp], D_of.take(grp), D0[grp], sub_start)
+        off = out_half - half
         for k, v in sub.items():
-            if k in ("iterations", "key"):
-                out[k] = v
-            else:
-                out[k][rows] = v
+            if k == "iterations":
+                out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
+            elif k in ("q_z", "tau", "slide"):
+                out[k][grp, off:off + sub_key[2]] = v
+            elif k != "key":
+                out[k][grp] = v
     return out
+
+
+def _grid_half(reach, dx, key):
+    """Half the point count of a grid just past contacts reaching ``reach`` [m], at most the start's."""
+    half = -(-(int(np.ceil(_GRID_REACH * reach / dx)) + _GRID_MARGIN) // 4) * 4
+    return min(half, (key[2] - 1) // 2)
 
 
 def _vec(v, B):

@@ -266,10 +266,8 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     ``mu``, ``first``. Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
     bristle deflection), ``slide``, ``x_le``, ``x_te``, ``overflow``, ``res_q`` (the contact's
     exact residual) and ``step`` (mu's Newton step; 0 unless free rolling). ``mode`` VERTICAL does
-    the contact and its edges only. ``A``, ``A_K`` (the preconditioner, :func:`physics.conforming.
-    preconditioner`), ``LU`` (., m+1, m+1), ``piv`` (., m+1) and ``sig`` (., 3), each trace's
-    factored Newton matrix for its contact points (sig[:, 0] = -2: none yet), are those of row
-    ``rows[b]``: the fixed point drops finished traces without copying them.
+    the contact and its edges only. Trace b's preconditioner ``A``, ``A_K`` and factored Newton matrix
+    ``LU``, ``piv``, ``sig`` (its contact points; sig[., 0] = -2: none yet) are row ``rows[b]`` of theirs.
     """
     B, G = W.shape
     m = A.shape[1]
