@@ -160,19 +160,19 @@ def _newton(W, q, rho, Fz, R0, kt, A, sec, dx, left, t, inv_S, i4, w4, q_out, qw
                     if tj > 0.0:
                         T[I + 1, k0 + c] += tj * inv_S[I + 1] * kw
         for I in range(m):  # M = I - (Psi^T K Interp) A; Psi^T K Interp has bandwidth 3 (at the ends)
-            lo = max(I - 3, 0)
-            hi = min(I + 4, m)
+            row = LU[I]  # rows of A in the inner loop: the same sums, in the same order, contiguous
+            for n in range(max(I - 3, 0), min(I + 4, m)):
+                An = A[n]
+                for J in range(m):
+                    row[J] -= T[I, n] * An[J]
+            row[I] += 1.0
+        row = LU[m]
+        for I in range(m):
+            AI = A[I]
             for J in range(m):
-                s = 0.0
-                for n in range(lo, hi):
-                    s += T[I, n] * A[n, J]
-                LU[I, J] = -s
-            LU[I, I] += 1.0
+                row[J] += v[I] * AI[J]
         for J in range(m):
-            s = 0.0
-            for I in range(m):
-                s += v[I] * A[I, J]
-            LU[m, J] = dx * s
+            row[J] *= dx
         LU[m, m] = dx * skc
         # Scaled to O(1) entries: the unknown k_t d_rho [N/m], the force row per dx and contact point.
         for i in range(m + 1):
