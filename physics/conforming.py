@@ -31,7 +31,7 @@ from functools import lru_cache
 import numpy as np
 
 from .bases import contact_synthesis, vertical_projection
-from .ring import modal_stiffness
+from .ring import static_stiffness
 
 __all__ = ["CONTACT_TOL", "ContactGrid", "contact_grid", "preconditioner", "window_half_length", "initial_pressure",
            "solve_vertical", "final_pressure", "newton_factors", "INNER_GAIN", "INNER_MAX"]
@@ -175,7 +175,7 @@ def window_half_length(p, Fz, pressure, R0, n_modes):
     one (:mod:`physics.simulate`), so this sets the cost, not the answer.
     """
     n = np.arange(1, n_modes + 1)
-    K, _ = modal_stiffness(p, pressure, 0.0, n)
+    K = static_stiffness(p, pressure, n)
     rho_1 = Fz * np.sum(n**2 / K, axis=-1, keepdims=True) / (np.pi * p["R"])  # F_n = i n F_z / (pi R)
     return _WINDOW_CHORD * np.sqrt(2.0 * R0 * rho_1)
 

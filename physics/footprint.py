@@ -39,7 +39,7 @@ from functools import lru_cache
 import numpy as np
 
 from .contact import unitire_coefficients, unitire_shape
-from .ring import modal_stiffness
+from .ring import static_stiffness
 
 __all__ = ["footprint_shape", "membrane_centre_coefficient", "PARABOLA_CENTRE"]
 
@@ -152,7 +152,7 @@ def solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
     """
     R, b = p["R"], p["b"]
     n = np.arange(1, n_modes + 1)
-    K, _ = modal_stiffness(p, pressure, 0.0, n)  # (B, N), speed-free (docs/physics.md, Sec. 3)
+    K = static_stiffness(p, pressure, n)  # (B, N), speed-free (docs/physics.md, Sec. 3)
     step = _TABLE_PHI_MAX / (_TABLE_POINTS - 1)
     inv_K = 1.0 / np.broadcast_to(K, (np.shape(Fz)[0], n_modes))
     H = np.concatenate([inv_K, inv_K], axis=1) @ _influence_basis(n_modes)

@@ -33,6 +33,7 @@ __all__ = [
     "ring_response",
     "point_load_response",
     "modal_stiffness",
+    "static_stiffness",
 ]
 
 
@@ -94,7 +95,7 @@ def modal_stiffness(p, pressure_Pa, omega_rad_s, n):
     rhoA = rho * A
     n2 = n.astype(float) ** 2
     Om2 = omega_rad_s**2
-    K = E * I * n2 * (n2 - 1) ** 2 / R**4 + (pressure_Pa * b / R) * n2 * (n2 - 1) + k_v + k_w * n2
+    K = static_stiffness(p, pressure_Pa, n)
     m_n = rhoA * (1 + n2)
     sigma0A = pressure_Pa * b * R + rhoA * R**2 * Om2  # Eq. 30
     k_rot = (
@@ -108,6 +109,15 @@ def modal_stiffness(p, pressure_Pa, omega_rad_s, n):
         raise ValueError("omega_rad_s is above the ring's critical speed (a modal stiffness k_n <= 0)")
     c = 2.0 * zeta * np.sqrt(m_n * k_rot)
     return K, c
+
+
+def static_stiffness(p, pressure_Pa, n):
+    """The speed-independent modal stiffness K_n of :func:`modal_stiffness` alone [N/m^2]."""
+    g = p if isinstance(p, dict) else p.__dict__
+    R, h, b, E = g["R"], g["h"], g["b"], g["E"]
+    I = b * h**3 / 12.0
+    n2 = n.astype(float) ** 2
+    return E * I * n2 * (n2 - 1) ** 2 / R**4 + (pressure_Pa * b / R) * n2 * (n2 - 1) + g["k_v"] + g["k_w"] * n2
 
 
 class _DynamicStiffness:
@@ -135,7 +145,7 @@ def dynamic_stiffness_of_speed(p, pressure_Pa, n):
     computed once: k_n of Eq. 47 is k0_n + Omega^2 rho A ((n^2 - 1)^2 - (1 + n^2)).
     Per-trace parameters must be (B, 1) columns of one batch size B (rows can be taken).
     """
-    K, _ = modal_stiffness(p, pressure_Pa, 0.0, n)
+    K = static_stiffness(p, pressure_Pa, n)
     g = p if isinstance(p, dict) else p.__dict__
     rhoA = g["rho"] * g["b"] * g["h"]
     n2 = n.astype(float) ** 2
