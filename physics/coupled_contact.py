@@ -45,9 +45,11 @@ _SHARED = ("A", "A_K", "LU", "piv", "sig")
 #: After the vertical start the coupled stages use a grid of _GRID_REACH times its farthest
 #: contact edge plus _GRID_MARGIN points (rounded up to 4); a contact that outgrows it is solved again.
 _GRID_REACH, _GRID_MARGIN = 1.15, 6
-#: The coupled stages run in up to _GROUPS groups of at least _GROUP_MIN traces of similar contact
-#: length (the start's), each on its own grid: per-trace work is proportional to the grid's length.
-_GROUPS, _GROUP_MIN = 4, 256
+#: Each trace's coupled stages run on the smallest grid of this ladder (half point counts, 25 %
+#: apart) that holds its start contact as _GRID_REACH asks, with the other traces of that grid: the
+#: per-trace work is proportional to the grid's length, and a trace's grid does not depend on the
+#: other traces of the call (only the start's window grid caps it).
+_HALF_LADDER = tuple(sorted({-(-int(np.ceil(16 * 1.25**k)) // 4) * 4 for k in range(24)}))
 #: The free-rolling stage stops at this many times the tolerances: it serves R_e (within 1e-9 of
 #: itself there) and the start of the slipping stage, which converges everything to the tolerances.
 _FREE_LOOSE = 30.0
@@ -78,8 +80,8 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
         ``slide`` weights (B, G), ``rho`` hub drop, ``x_le``, ``x_te`` contact edges [m],
         ``rolling_radius`` R_e and ``omega`` [rad/s], ``mu_s_used`` (B, 1), ``overflow`` (B,)
         where the contact reached the grid's ends, ``iterations`` and ``key``, the grid of the
-        arrays (the start's grid cut to the widest contact, see _GRID_REACH; narrower groups' arrays
-        are zero beyond their own grids, see _GROUPS).
+        arrays (the start's grid cut to the widest contact, see _GRID_REACH; the arrays of traces
+        on narrower grids are zero beyond them, see _HALF_LADDER).
     """
     R = p["R"]
     grid = contact_grid(key, R, nm)
@@ -92,20 +94,16 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
     ok = ~start[-1]
     reach = np.maximum(start[-3], -start[-2])  # the start's farthest contact edge [m] (B,)
     rows = np.flatnonzero(ok)
-    # The coupled stages in groups of similar contacts, each on a grid just past its contacts.
-    groups = np.array_split(rows[np.argsort(reach[rows], kind="stable")],
-                            max(1, min(_GROUPS, rows.size // _GROUP_MIN)))
-    out_half = _grid_half(reach[rows].max(), grid.dx, key) if rows.size else (key[2] - 1) // 2
+    halves = _grid_half(reach[rows], grid.dx, key)  # each trace's grid, from its own start contact
+    out_half = halves.max() if rows.size else (key[2] - 1) // 2
     G = 2 * out_half + 1
     out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, G)), "tau": np.zeros((B, G)),
            "slide": np.zeros((B, G)), "overflow": ~ok, "iterations": (0, 0),
            "key": (-out_half * key[1], key[1], G)}
     for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used"):
         out[k] = np.full((B, 1), np.nan)
-    for grp in groups:  # a contact that reached the grid's ends is solved again on a wider grid (block.py)
-        if not grp.size:
-            continue
-        half = _grid_half(reach[grp].max(), grid.dx, key)
+    for half in np.unique(halves):  # a contact that reached the grid's ends is solved again (block.py)
+        grp, half = rows[halves == half], int(half)
         cut = (key[2] - 1) // 2 - half
         sub_key = (-half * key[1], key[1], 2 * half + 1)
         sub_grid = contact_grid(sub_key, R, nm) if cut else grid
@@ -130,9 +128,12 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
 
 
 def _grid_half(reach, dx, key):
-    """Half the point count of a grid just past contacts reaching ``reach`` [m], at most the start's."""
-    half = -(-(int(np.ceil(_GRID_REACH * reach / dx)) + _GRID_MARGIN) // 4) * 4
-    return min(half, (key[2] - 1) // 2)
+    """Half point counts (ints) of the ladder grids just past contacts reaching ``reach`` [m] (array),
+    at most the start's."""
+    need = np.ceil(_GRID_REACH * reach / dx).astype(int) + _GRID_MARGIN
+    ladder = np.array(_HALF_LADDER)
+    half = ladder[np.minimum(np.searchsorted(ladder, need), ladder.size - 1)]
+    return np.minimum(np.maximum(half, need), (key[2] - 1) // 2)
 
 
 def _vec(v, B):
