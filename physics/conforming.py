@@ -31,9 +31,9 @@ from functools import lru_cache
 import numpy as np
 
 from .bases import contact_synthesis, vertical_projection
-from .ring import modal_stiffness
+from .ring import static_stiffness
 
-__all__ = ["CONTACT_TOL", "ContactGrid", "preconditioner", "window_half_length", "initial_pressure",
+__all__ = ["CONTACT_TOL", "ContactGrid", "contact_grid", "preconditioner", "window_half_length", "initial_pressure",
            "solve_vertical", "final_pressure", "newton_factors", "INNER_GAIN", "INNER_MAX"]
 
 #: Convergence of the contact: largest Winkler residual |k_t max(0, delta) - q| over F_z / (2a) [-].
@@ -116,6 +116,18 @@ class ContactGrid:
         return out[:, :G], out[:, G:]
 
 
+def contact_grid(key, R, n_modes):
+    """:class:`ContactGrid` of ``key``, shared by the blocks of one ring radius R [m] (read only)."""
+    if np.ndim(R) == 0:
+        return _cached_grid(key, float(R), n_modes)
+    return ContactGrid(key, R, n_modes)
+
+
+@lru_cache(maxsize=64)
+def _cached_grid(key, R, n_modes):
+    return ContactGrid(key, R, n_modes)
+
+
 @lru_cache(maxsize=32)
 def _coarse_basis(G, s):
     """Nodes (m,), hats Phi (G, m) every s points (symmetric about the middle point), Psi = Phi / column sums."""
@@ -163,7 +175,7 @@ def window_half_length(p, Fz, pressure, R0, n_modes):
     one (:mod:`physics.simulate`), so this sets the cost, not the answer.
     """
     n = np.arange(1, n_modes + 1)
-    K, _ = modal_stiffness(p, pressure, 0.0, n)
+    K = static_stiffness(p, pressure, n)
     rho_1 = Fz * np.sum(n**2 / K, axis=-1, keepdims=True) / (np.pi * p["R"])  # F_n = i n F_z / (pi R)
     return _WINDOW_CHORD * np.sqrt(2.0 * R0 * rho_1)
 
@@ -206,7 +218,8 @@ def solve_vertical(grid, D, Fz, R0, k_t, a0):
     cols = [np.ascontiguousarray(v[:, 0]) for v in (Fz, R0, k_t)]
     for _ in range(_VERTICAL_MAX_ITER):
         conforming_step(VERTICAL, W, W, np.ascontiguousarray(C.real), np.ascontiguousarray(C.imag), q, rho, q_w,
-                        *cols, one, one, one.copy(), np.zeros(B, bool), one, one, one, A, A_K, LU, piv, sig,
+                        *cols, one, one, one.copy(), np.zeros(B, bool), one, one, one, np.arange(B), A, A_K, LU, piv,
+                        sig,
                         grid.x, grid.sec,
                         grid.dx, grid.R, grid.left, grid.t, grid.inv_S, grid.i4, grid.w4, INNER_GAIN, tol,
                         INNER_MAX_VERTICAL, g, slide, x_le, x_te, overflow, res, step)

@@ -160,19 +160,19 @@ def _newton(W, q, rho, Fz, R0, kt, A, sec, dx, left, t, inv_S, i4, w4, q_out, qw
                     if tj > 0.0:
                         T[I + 1, k0 + c] += tj * inv_S[I + 1] * kw
         for I in range(m):  # M = I - (Psi^T K Interp) A; Psi^T K Interp has bandwidth 3 (at the ends)
-            lo = max(I - 3, 0)
-            hi = min(I + 4, m)
+            row = LU[I]  # rows of A in the inner loop: the same sums, in the same order, contiguous
+            for n in range(max(I - 3, 0), min(I + 4, m)):
+                An = A[n]
+                for J in range(m):
+                    row[J] -= T[I, n] * An[J]
+            row[I] += 1.0
+        row = LU[m]
+        for I in range(m):
+            AI = A[I]
             for J in range(m):
-                s = 0.0
-                for n in range(lo, hi):
-                    s += T[I, n] * A[n, J]
-                LU[I, J] = -s
-            LU[I, I] += 1.0
+                row[J] += v[I] * AI[J]
         for J in range(m):
-            s = 0.0
-            for I in range(m):
-                s += v[I] * A[I, J]
-            LU[m, J] = dx * s
+            row[J] *= dx
         LU[m, m] = dx * skc
         # Scaled to O(1) entries: the unknown k_t d_rho [N/m], the force row per dx and contact point.
         for i in range(m + 1):
@@ -257,7 +257,7 @@ def _matvec(A, z, out):
 
 @njit(cache=True)
 def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa,
-                    A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
+                    rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
                     g, slide, x_le, x_te, overflow, res_q, step):
     """Everything between two ring solutions, for every trace (rows b) of a block.
 
@@ -266,8 +266,8 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     ``mu``, ``first``. Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
     bristle deflection), ``slide``, ``x_le``, ``x_te``, ``overflow``, ``res_q`` (the contact's
     exact residual) and ``step`` (mu's Newton step; 0 unless free rolling). ``mode`` VERTICAL does
-    the contact and its edges only. ``LU`` (B, m+1, m+1), ``piv`` (B, m+1) and ``sig`` (B, 3) hold
-    each trace's factored Newton matrix for its contact points (sig[:, 0] = -2: none yet).
+    the contact and its edges only. Trace b's preconditioner ``A``, ``A_K`` and factored Newton matrix
+    ``LU``, ``piv``, ``sig`` (its contact points; sig[., 0] = -2: none yet) are row ``rows[b]`` of theirs.
     """
     B, G = W.shape
     m = A.shape[1]
@@ -289,10 +289,11 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     dedmu = np.empty(G)
     dK = np.empty(G)
     for b in range(B):
-        Ab = A[b]
+        rb = rows[b]
+        Ab = A[rb]
         # Newton step with the exact ring, then on the coarse ring update (physics.conforming).
         res0, rho1 = _newton(W[b], q[b], rho[b], Fz[b], R0[b], kt[b], Ab, sec, dx, left, t, inv_S, i4, w4,
-                             q_new, q_w[b], LU[b], piv[b], sig[b], rhs, Az, T, v)
+                             q_new, q_w[b], LU[rb], piv[rb], sig[rb], rhs, Az, T, v)
         res_q[b] = res0
         goal = max(gain * res0, tol_q[b])
         res_prev = res0
@@ -302,7 +303,7 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
             for j in range(G):
                 Wc[j] = W[b, j] + _interp(Az, i4, w4, j)
             res, rho2 = _newton(Wc, q_new, rho1, Fz[b], R0[b], kt[b], Ab, sec, dx, left, t, inv_S, i4, w4,
-                                q_tmp, qw_tmp, LU[b], piv[b], sig[b], rhs, Az, T, v)
+                                q_tmp, qw_tmp, LU[rb], piv[rb], sig[rb], rhs, Az, T, v)
             if res > res_prev:  # the coarse ring update no longer helps (far from the solution): stop
                 break
             for j in range(G):
@@ -314,7 +315,7 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
         # The ring after the Newton steps (coarse update): W for the edges, K for the tip path.
         _coarse_change(q_new, q[b], left, t, inv_S, z)
         _matvec(Ab, z, Az)
-        _matvec(A_K[b], z, AzK)
+        _matvec(A_K[rb], z, AzK)
         j0 = -1
         j1 = -1
         for j in range(G):
