@@ -16,7 +16,6 @@ Unit-free block kernels: (B, 1) columns and (B, G) grids, SI in and out, no loop
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from .bases import forces_from_transform, lo_hi_weights, transform

@@ -23,4 +23,3 @@ module:
     _partial_: true
     T_max: ${trainer.max_epochs}
   target_weights: [1.0, 1.0]  # loss weights of (tread_depth_mm, load_N), standardised targets
-  nll_beta: 0.0     # with gaussian_nll: beta-NLL exponent in [0, 1] (0 plain NLL, 1 the MSE's mean gradient)

@@ -43,9 +43,9 @@ from ..cli import EXTRAS, require
 
 COMMAND = "treadwear-run"
 MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
-#: What ``make run`` trains: one CNN, the Gaussian-NLL head trained with the beta-NLL (its means
-#: are as good as the MSE CNN's, conf/model/cnn_nll.yaml), serving the per-trace headline, the
-#: exported cnn.onnx and the drive models; ``--models cnn ...`` adds the MSE CNN for comparison.
+#: What ``make run`` trains: one CNN, with the Gaussian-NLL head (conf/model/cnn_nll.yaml), serving
+#: the per-trace headline, the exported cnn.onnx and the drive models (2-3 % above the MSE CNN's
+#: held-out RMSE, docs/learning.md); ``--models cnn ...`` adds the MSE CNN for comparison.
 DEFAULT_MODELS = ("cnn_nll", "ridge", "gpr", "svr", "gbt")
 FLEET = "fleet=passenger_205_55r16"
 #: Drives of tyres outside the training spread (model mismatch): tyre-to-tyre stiffness spread,

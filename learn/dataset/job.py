@@ -31,7 +31,7 @@ __all__ = ["TIRE_KEYS", "ALGORITHM_VERSION", "BLOCK", "PHYSICS_LABELS", "PHYSICS
 
 #: Bumped whenever the same config would give other bytes; part of the plan hash, so that a
 #: dataset is never resumed or reported complete by code that computes it differently.
-ALGORITHM_VERSION = 5  # 4: conforming contact (physics 3); 5: sensor.trigger (passage: traces referenced at their detected passage)
+ALGORITHM_VERSION = 5  # 4: the conforming contact; 5: sensor.trigger (traces referenced at their passage)
 BLOCK = 1024  # traces per computation block inside a shard (fixed: part of the data's definition)
 
 #: Physics outputs stored as label columns (name -> (result attribute, scale)).

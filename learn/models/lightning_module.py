@@ -2,14 +2,7 @@
 
 :class:`WearCNN` trains on standardised targets with an MSE loss or, with the net's
 ``gaussian_nll=True``, a Gaussian negative log-likelihood whose second head gives a standard
-deviation per prediction. ``nll_beta`` weights each sample's NLL by its own predicted variance
-to the power beta, held constant in the gradient (beta-NLL, Seitzer et al., ICLR 2022): with
-beta = 0 the plain NLL, whose mean gradient (mu - y) / sigma^2 starves the hard samples of
-the fit; with beta = 1 the mean is fitted with the MSE's gradient while the second head still
-learns the variance, so one network serves as the point estimator and gives the per-trace
-standard deviations the drive models need. The weight is a training device: ``val/loss``
-(early stopping, the best checkpoint) stays the plain NLL, whose scale does not drift with the
-variance head as the weighted loss's does. The epoch RMSEs [target units] are accumulated by ``torchmetrics``
+deviation per prediction. The epoch RMSEs [target units] are accumulated by ``torchmetrics``
 over every sample of the epoch (the root of the epoch's mean squared error, not a mean of
 per-batch RMSEs) and synchronised across processes under DDP.
 """
@@ -44,20 +37,14 @@ class WearCNN(L.LightningModule):
         Partial of a torch LR scheduler taking the optimiser; stepped every epoch.
     target_weights : sequence of float
         Loss weight of (tread_depth_mm, load_N).
-    nll_beta : float
-        Exponent of the beta-NLL weight in [0, 1] (only with the net's Gaussian-NLL head).
     """
 
-    def __init__(self, net: StrainCNN, optimizer, scheduler=None, target_weights=(1.0, 1.0),
-                 nll_beta: float = 0.0):
+    def __init__(self, net: StrainCNN, optimizer, scheduler=None, target_weights=(1.0, 1.0)):
         super().__init__()
         self.save_hyperparameters(ignore=["net"], logger=False)
         self.net = net
         self.optimizer_factory = optimizer
         self.scheduler_factory = scheduler
-        if not 0.0 <= nll_beta <= 1.0:
-            raise ValueError(f"model.module.nll_beta = {nll_beta} must lie in [0, 1]")
-        self.nll_beta = float(nll_beta)
         self.register_buffer("target_weights", torch.as_tensor(target_weights, dtype=torch.float32))
         # One RMSE per stage and target, in target units: tread depth [mm], load [N].
         # ("train" is an nn.Module method, so the stage is a key prefix, not a nested dict.)
@@ -77,8 +64,6 @@ class WearCNN(L.LightningModule):
             per = sq
         else:
             per = 0.5 * (log_var + sq * torch.exp(-log_var) + math.log(2 * math.pi))
-            if self.nll_beta > 0 and stage == "train":  # validation keeps the plain NLL: a proper
-                per = per * torch.exp(self.nll_beta * log_var.detach())  # score for stopping and the checkpoint
         loss = (per.mean(0) * self.target_weights).sum() / self.target_weights.sum()
         # Epoch means, reduced over DDP processes once per epoch (no per-step communication).
         self.log(f"{stage}/loss", loss, prog_bar=True, on_epoch=True, on_step=False,
