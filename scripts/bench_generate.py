@@ -90,7 +90,9 @@ def main() -> None:
           f"{busy:.1f} in all):")
     for name, sec in (*phases.items(), ("labels, writing, checksums, start-up, idle", rest)):
         print(f"  {name:<44} {sec:8.1f}  {100 * sec / busy:5.1f} %")
-    print(f"  {'finalising in the parent (labels, card, manifest)':<44} {total - summary['seconds']:8.1f}")
+    final = summary.get("total_seconds", summary["seconds"]) - summary["seconds"]
+    print(f"  {'finalising in the parent (labels, card, manifest)':<44} {final:8.1f}")
+    print(f"  {'before the shards (config, plan, checks)':<44} {total - summary['seconds'] - final:8.1f}")
 
 
 def _worker_phases(out: Path) -> dict:
