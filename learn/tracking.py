@@ -12,9 +12,8 @@ config (flattened params and the YAML file), per-epoch metrics (Lightning's ``ML
 attached to the same run), the report and the model with its signature. Export registers the
 ONNX file under a model name (a pyfunc that checks its inputs like ``treadwear-predict``), tags
 the version with its held-out RMSE and dataset hash and points the alias ``champion`` at it.
-Every run of one job (``make run``) carries the tag ``job_id`` (:data:`JOB_ID_ENV`).
-
-mlflow is imported inside the functions: importing this module costs nothing.
+Every run of one job (``make run``) carries the tag ``job_id`` (:data:`JOB_ID_ENV`). mlflow
+is imported inside the functions: importing this module costs nothing.
 """
 
 from __future__ import annotations
@@ -32,9 +31,8 @@ from .config import ConfigError
 from .io import atomic_write, flatten
 
 __all__ = ["DEFAULT_TRACKING_URI", "JOB_ID_ENV", "new_job_id", "job_tags", "tracking_uri", "check_store",
-           "experiment_id", "mlflow_run", "params",
-           "lightning_logger", "mlflow_dataset", "log_dataset_input", "log_generation",
-           "log_metrics", "log_model", "register_onnx"]
+           "experiment_id", "mlflow_run", "params", "lightning_logger", "mlflow_dataset", "log_dataset_input",
+           "log_generation", "log_metrics", "log_model", "register_onnx"]
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 #: Environment variable holding the id of the job (one ``make run`` / ``treadwear-run``) that
@@ -59,8 +57,7 @@ def job_tags() -> dict:
 
 def tracking_uri(configured: str | None = None) -> str:
     """The tracking URI to use (see module doc), made absolute where it is a local path."""
-    uri = configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
-    uri = str(uri)
+    uri = str(configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI)
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
         return "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
     if uri.startswith("file:") and not uri.startswith("file:/"):  # file:./mlruns
@@ -142,10 +139,7 @@ def experiment_id(name: str, artifact_location: str | None = None) -> str:
     try:
         return mlflow.create_experiment(name, artifact_location=location)
     except mlflow.exceptions.MlflowException:  # created meanwhile by a step running beside this one
-        experiment = mlflow.get_experiment_by_name(name)
-        if experiment is None:
-            raise
-        return experiment.experiment_id
+        return mlflow.get_experiment_by_name(name).experiment_id
 
 
 def params(cfg) -> dict:
@@ -211,14 +205,13 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
 
 
 def _log_input(dataset, context: str) -> None:
-    """``mlflow.log_input``, once more if a run beside this one registered the same dataset
-    between MLflow's lookup and its insert (a unique-key error of the store; the retry links it)."""
+    """``mlflow.log_input``; again if a run beside this one registered the dataset meanwhile."""
     import mlflow
 
     with _quiet():
         try:
             mlflow.log_input(dataset, context=context)
-        except mlflow.exceptions.MlflowException:
+        except mlflow.exceptions.MlflowException:  # the store's unique key: the retry links it
             time.sleep(0.5)
             mlflow.log_input(dataset, context=context)
 

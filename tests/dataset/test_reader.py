@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from learn.data import ShardedArray, make_tiny_dataset, open_dataset
+from learn.dataset.passage import shift
 from learn.dataset.sampling import physics_inputs
 from physics import PAPER_205_55R16, simulate_batch
 
@@ -66,8 +67,11 @@ def test_traces_match_their_labels(tmp_path):
 def test_store_clean_keeps_the_pre_sensor_trace(tmp_path):
     ds = make_tiny_dataset(tmp_path / "c", n_traces=32, overrides=("storage.store_clean=true",))
     assert ds.clean is not None and ds.clean.shape == ds.strain.shape
-    resid = np.asarray(ds.strain, dtype=float) - np.asarray(ds.clean, dtype=float)
-    assert 1e-6 < np.sqrt(np.mean(resid**2)) < 2e-4  # the sensor errors: present, modest
+    # The stored trace is referenced at its detected passage (sensor.trigger=passage), the clean one
+    # at the contact centre: shifted by the recorded trigger shift they differ by the sensor errors.
+    clean = shift(np.asarray(ds.clean, dtype=float), np.radians(ds.labels["trigger_shift_deg"].to_numpy()))
+    resid = np.asarray(ds.strain, dtype=float) - clean
+    assert 1e-6 < np.sqrt(np.mean(resid**2)) < 1e-4  # the sensor errors: present, modest
 
 
 def test_incomplete_directory_is_refused(tmp_path):
