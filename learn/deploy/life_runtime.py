@@ -88,6 +88,7 @@ def predict_life(model_path, tracker_path, inputs: dict, drive_ids, columns: dic
     est = predict_drives(model_path, inputs, drive_ids, min_angles).set_index("drive_id")
     drives["tread_depth_mm"] = est.loc[drives["drive_id"], "gaussian_mean_mm"].to_numpy()  # before the range
     drives["tread_depth_std_mm"] = est.loc[drives["drive_id"], "tread_depth_std_mm"].to_numpy()
+    drives["estimator"] = est.loc[drives["drive_id"], "estimator"].to_numpy()  # who answered: its tau
     try:
         tracked, states = tracker.track(drives, states)
     except ValueError as err:  # a drive before a resumed tyre's last one

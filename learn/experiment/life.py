@@ -235,7 +235,9 @@ def run_life_evaluation(lcfg, drive_dir, out_dir, fit_path, seed: int = 0) -> di
         raise ConfigError(f"life.path={lcfg.path!r}: its tyre's new depth {life_new:g} mm "
                          f"is not the drive model's ({new_depth:g} mm)")
     drive = load_drive_estimator(drive_dir)
-    config = TrackerConfig(new_depth_mm=new_depth, tyre_std_mm=drive["tyre_std_mm"], **_tracker_keys(lcfg.tracker))
+    fallback = None if drive["name"] == "fusion" else float(drive["fusion"].tyre_std_mm)  # drives out of range
+    config = TrackerConfig(new_depth_mm=new_depth, tyre_std_mm=drive["tyre_std_mm"], fallback_tyre_std_mm=fallback,
+                           **_tracker_keys(lcfg.tracker))
     est = drive_estimates(ds, drive["net"], drive)
     truth = life_truth(ds.manifest, config.limits_wear_mm)
     res = evaluate_life(est, truth, config, float(lcfg.window), float(lcfg.calibration_fraction), seed)

@@ -1,8 +1,7 @@
 """Tyre-life tracker: tread depth, wear rate and the odometer at the wear limits, drive by drive.
 
-A per-tyre linear-Gaussian state model, filtered in closed form (numpy: a 5-state Kalman filter
-is a few lines, needs no dependency, and runs torch-free in the runtime; filterpy, the usual
-library, has had no release since 2018). The state after drive k, at odometer x_k [km], is
+A per-tyre linear-Gaussian state model, filtered in closed form (numpy: a 5-state Kalman filter is
+a few lines and runs torch-free; filterpy has had no release since 2018). After drive k, at x_k [km]:
 
     s = (d, m, delta, u, beta):  tread depth d [mm]; the tyre's mean wear rate m and the current
     deviation delta from it [mm per 1000 km] (rate r = m + delta); the drive estimator's error
@@ -17,13 +16,12 @@ s_k (the drive estimator, ``learn/models/drive.py``) at wear w_k measures
 
     m_k = d_k + g(w_k) + u + beta w_k + e_k,   e_k ~ N(0, sigma_e^2 + max(s_k^2 - tau^2, 0))
 
-tau (``tyre_std_mm``) is the part of s_k that no drive length averages away; the drive estimator
-cannot split it (its fitting tyres have one drive each) into the tyre's own error, shared by all
-its drives (here the states u, beta), and a drive-to-drive part sigma_e (``drive_std_mm``); g is
-the estimator's bias common to all tyres as a function of wear. The split, g and the prior of
-(u, beta) are fitted on calibration tyres of known depth
-(:meth:`TrackerConfig.calibrated`, :func:`learn.models.tracker_model.fit_error_model`); w_k in
-the measurement row is the predicted wear.
+tau (``tyre_std_mm``; ``fallback_tyre_std_mm`` for drives the fusion answered) is the part of s_k
+that no drive length averages away; the drive estimator cannot split it (its fitting tyres have
+one drive each) into the tyre's own error (the states u, beta) and a drive-to-drive part sigma_e
+(``drive_std_mm``); g is the estimator's bias common to all tyres. The split, g and the prior of
+(u, beta) are fitted on calibration tyres of known depth (:meth:`TrackerConfig.calibrated`,
+:func:`learn.models.tracker_model.fit_error_model`); w_k is the predicted wear.
 
 **Installation calibration**: a tyre is new at its first drive (depth ``new_depth_mm``, the
 model's bristle length tire.l) unless an installed depth is given; with that known depth the first
@@ -34,19 +32,15 @@ interval widens with wear by slope_std x w. Without installation calibration
 depth keeps the estimator's tyre-level error.
 
 **Monotone depth**: wear never reverses, so the rate is non-negative. After each update the
-Gaussian posterior is truncated to r = m + delta >= 0 (and m >= 0) and replaced by the truncated
-distribution's mean and covariance (moment matching, as in assumed-density filtering; D. Simon,
-"Kalman filtering with state constraints: a survey of linear and nonlinear algorithms", IET
-Control Theory Appl. 4, 1303, 2010). The model's depth path is then non-increasing, and so is the
-smoothed path of :meth:`TyreTracker.smooth`; the filtered depth of each drive is the posterior
-mean E[d_k | m_1..m_k], which a later drive may revise upwards within its interval.
+posterior is truncated to r = m + delta >= 0 (and m >= 0) by moment matching (D. Simon, IET
+Control Theory Appl. 4, 1303, 2010). The model's depth path is then non-increasing, and so is
+the smoothed path of :meth:`TyreTracker.smooth`; the filtered depth E[d_k | m_1..m_k] may be
+revised upwards by a later drive within its interval.
 
-**Forecast**: because every depth path is monotone, the odometer X at which the depth reaches a
-limit d_L satisfies P(X <= x) = P(d(x) <= d_L); with the predicted d(x) ~ N(mu(x), sigma(x)^2)
-its quantile q solves mu(x) + Phi^-1(q) sigma(x) = d_L. The median and the 90 % interval are
-reported for each limit; a limit beyond the drive model's training range (6.4 mm of wear vs
-0-6 mm) is forecast by extrapolating the tracked rate, its interval widening with the rate's
-uncertainty and its future variation.
+**Forecast**: every depth path is monotone, so the odometer X at a limit d_L has P(X <= x) =
+P(d(x) <= d_L); with d(x) ~ N(mu(x), sigma(x)^2) its quantile q solves mu(x) + Phi^-1(q) sigma(x)
+= d_L (median and 90 % interval per limit). A limit beyond the drive model's 0-6 mm (6.4 mm) is
+forecast by extrapolating the tracked rate, with the rate's uncertainty and future variation.
 """
 
 from __future__ import annotations
@@ -87,6 +81,8 @@ class TrackerConfig:
     tyre_std_mm : float
         tau: the drive estimator's tyre-level error, the part of its std that no drive length
         averages away [mm]; s^2 - tau^2 is a drive's per-revolution error variance.
+    fallback_tyre_std_mm : float, optional
+        tau of the fallback (``fusion``) for the drives it answered (column ``estimator``) [mm].
     limits_wear_mm : tuple of float
         Wear limits [mm]; the first is the replacement limit (the life of the evaluation).
     rate_prior_mm_per_1000km : (float, float)
@@ -95,10 +91,9 @@ class TrackerConfig:
         sig: stationary standard deviation of the rate's deviation from the tyre's mean [mm per 1000 km].
     rate_correlation_km : float
         ell: correlation length of the deviation [km].
-    new_depth_std_mm, installed_depth_std_mm : float
-        Uncertainty of the new depth and of a given installed depth [mm].
-    uninstalled_wear_mm, uninstalled_wear_std_mm : float
-        Prior of the wear at the first drive without installation calibration [mm].
+    new_depth_std_mm, installed_depth_std_mm, uninstalled_wear_mm, uninstalled_wear_std_mm : float
+        Uncertainty of the new and of a given installed depth; the prior of the wear at the first
+        drive without installation calibration [mm].
     min_drive_std_mm : float
         Floor of a drive's independent error [mm].
     offset_mean_mm, offset_std_mm, slope_mean, slope_std, offset_slope_corr : float
@@ -106,8 +101,8 @@ class TrackerConfig:
         [mm/mm], their correlation (:func:`~.tracker_model.fit_error_model` on calibration tyres; offset_std_mm
         None: tau, the rest 0: a constant offset).
     drive_std_mm : float
-        sigma_e: the drive-to-drive error that longer drives do not average away [mm]
-        (:func:`~.tracker_model.fit_error_model`; 0: all of tau is shared by the tyre's drives).
+        sigma_e: the drive-to-drive error that longer drives do not average away [mm] (0: all of
+        tau is shared by the tyre's drives).
     bias_wear_mm, bias_mm : tuple of float
         The estimator's common bias g(w) at these wears [mm] (linear in between, flat beyond;
         :func:`~.tracker_model.fit_error_model`), subtracted from every estimate; empty: none.
@@ -115,6 +110,7 @@ class TrackerConfig:
 
     new_depth_mm: float
     tyre_std_mm: float
+    fallback_tyre_std_mm: float | None = None
     limits_wear_mm: tuple = (5.0, 6.4)
     rate_prior_mm_per_1000km: tuple = (0.12, 0.06)
     rate_deviation_std_mm_per_1000km: float = 0.015
@@ -136,7 +132,9 @@ class TrackerConfig:
     def __post_init__(self):
         if self.offset_std_mm is None:
             object.__setattr__(self, "offset_std_mm", float(self.tyre_std_mm))
-        checks = {"new_depth_mm": (0, 100), "tyre_std_mm": (0, 10),
+        if self.fallback_tyre_std_mm is None:
+            object.__setattr__(self, "fallback_tyre_std_mm", float(self.tyre_std_mm))
+        checks = {"new_depth_mm": (0, 100), "tyre_std_mm": (0, 10), "fallback_tyre_std_mm": (0, 10),
                   "rate_deviation_std_mm_per_1000km": (0, 10), "rate_correlation_km": (1, 1e7),
                   "new_depth_std_mm": (0, 10), "installed_depth_std_mm": (0, 10),
                   "uninstalled_wear_mm": (0, 100), "uninstalled_wear_std_mm": (1e-6, 100),
@@ -166,6 +164,13 @@ class TrackerConfig:
     def as_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
+    def taus(self, drives: pd.DataFrame) -> np.ndarray:
+        """tau [mm] of each drive: the fallback's where it answered (column ``estimator``)."""
+        tau = np.full(len(drives), float(self.tyre_std_mm))
+        if "estimator" in drives:
+            tau[drives["estimator"].astype(str).to_numpy() == "fusion"] = self.fallback_tyre_std_mm
+        return tau
+
     def calibrated(self, est: pd.DataFrame, true_depth_mm) -> TrackerConfig:
         """This config with the error model fitted (:func:`~.tracker_model.fit_error_model`) on the drives ``est``
         (``tyre_id``, ``tread_depth_mm``, ``tread_depth_std_mm``) of calibration tyres whose true
@@ -174,7 +179,7 @@ class TrackerConfig:
         true_depth_mm = np.asarray(true_depth_mm, float)
         error = est["tread_depth_mm"].to_numpy(float) - true_depth_mm
         fit = tm.fit_error_model(error, self.new_depth_mm - true_depth_mm, est["tyre_id"].to_numpy(),
-                                 est["tread_depth_std_mm"].to_numpy(float), self.tyre_std_mm)
+                                 est["tread_depth_std_mm"].to_numpy(float), self.taus(est))
         return TrackerConfig(**{**asdict(self), **{k: fit[k] for k in _ERROR_MODEL}})
 
 
@@ -245,8 +250,9 @@ class TyreTracker:
         return TyreState(str(tyre_id), float(odometer_km), mean, cov, 0, bool(installation), float(odometer_km))
 
     def step(self, state: TyreState, odometer_km: float, estimate_mm: float, std_mm: float,
-             keep_history: bool = False) -> TyreState:
-        """Predict to the drive's odometer, update with its estimate (mean, std [mm]), truncate."""
+             keep_history: bool = False, tyre_std_mm: float | None = None) -> TyreState:
+        """Predict to the drive's odometer, update with its estimate (mean, std [mm]; tau of the
+        estimator that answered, default ``tyre_std_mm``), truncate."""
         delta = (float(odometer_km) - state.odometer_km) / 1000.0
         if delta < 0:
             raise ValueError(f"tyre {state.tyre_id}: odometer_km {odometer_km:g} is before its last drive "
@@ -254,7 +260,8 @@ class TyreTracker:
         F, Q = tm.transition(delta, self.ell, self.sig2)
         mean, cov = F @ state.mean, F @ state.cov @ F.T + Q
         c = self.config
-        r = max(max(float(std_mm) ** 2 - c.tyre_std_mm**2, 0.0) + c.drive_std_mm**2, c.min_drive_std_mm**2)
+        tau = c.tyre_std_mm if tyre_std_mm is None else float(tyre_std_mm)
+        r = max(max(float(std_mm) ** 2 - tau**2, 0.0) + c.drive_std_mm**2, c.min_drive_std_mm**2)
         wear = c.new_depth_mm - mean[D]  # the predicted wear
         h = tm.measurement_row(wear)
         s = float(h @ cov @ h) + r
@@ -279,7 +286,7 @@ class TyreTracker:
         drives : DataFrame
             ``tyre_id``, ``drive_id``, ``odometer_km`` and the drive estimator's
             ``tread_depth_mm`` and ``tread_depth_std_mm`` [mm]; optional ``installed_depth_mm``
-            (used at a tyre's first drive). Drives of a tyre are taken in odometer order.
+            (a tyre's first drive) and ``estimator`` (who answered: its tau); in odometer order per tyre.
         states : dict, optional
             ``{tyre_id (str): TyreState}`` to resume from (:meth:`load_states`); tyres without a
             state start new at their first drive. Not modified.
@@ -299,7 +306,8 @@ class TyreTracker:
         order = np.lexsort((drives["odometer_km"].to_numpy(), drives["tyre_id"].astype(str).to_numpy()))
         tyre = drives["tyre_id"].astype(str).to_numpy()
         odo = drives["odometer_km"].to_numpy(float)
-        est, sd = drives["tread_depth_mm"].to_numpy(float), drives["tread_depth_std_mm"].to_numpy(float)
+        est, sd, tau = (drives["tread_depth_mm"].to_numpy(float), drives["tread_depth_std_mm"].to_numpy(float),
+                        self.config.taus(drives))
         installed = (drives["installed_depth_mm"].to_numpy(float) if "installed_depth_mm" in drives
                      else np.full(len(drives), np.nan))
         means, covs = np.empty((len(drives), N_STATE)), np.empty((len(drives), N_STATE, N_STATE))
@@ -307,7 +315,7 @@ class TyreTracker:
             st = states.get(tyre[i])
             if st is None:
                 st = self.start(tyre[i], odo[i], installation, installed[i])
-            st = self.step(st, odo[i], est[i], sd[i], keep_history)
+            st = self.step(st, odo[i], est[i], sd[i], keep_history, tau[i])
             states[tyre[i]] = st
             means[i], covs[i] = st.mean, st.cov
         out = self.rows(means, covs, odo)

@@ -149,7 +149,7 @@ def bias_at(wear_mm, knots_mm, bias_mm) -> np.ndarray:
     return np.interp(np.asarray(wear_mm, float), np.asarray(knots_mm, float), np.asarray(bias_mm, float))
 
 
-def fit_error_model(error_mm, wear_mm, tyre, std_mm, tyre_std_mm: float, min_drives: int = 5,
+def fit_error_model(error_mm, wear_mm, tyre, std_mm, tyre_std_mm, min_drives: int = 5,
                     min_wear_span_mm: float = 1.0, bin_mm: float = 0.5, iterations: int = 4) -> dict:
     """The drive estimator's error on calibration tyres of known depth, as a common bias curve in
     wear plus a random line per tyre:
@@ -157,7 +157,8 @@ def fit_error_model(error_mm, wear_mm, tyre, std_mm, tyre_std_mm: float, min_dri
         error_jk = g(w_jk) + u_j + beta_j w_jk + e_jk,  (u_j, beta_j) ~ N(mean, Sigma),
         e_jk ~ N(0, sigma_e^2 + max(s_jk^2 - tau^2, 0))
 
-    (s_jk: the drive estimator's std; s^2 - tau^2 its per-revolution part, which longer drives
+    (s_jk: the drive estimator's std; s^2 - tau^2 its per-revolution part (tau: a float, or per
+    drive the tau of the estimator that answered it), which longer drives
     average away; sigma_e: the drive-to-drive part that they do not). g is the residual's mean in
     ``bin_mm`` wear bins (at the bins' mean wear, linear in between), with its mean and linear
     trend removed (those belong to the line's mean); it is fitted alternately with the lines.
@@ -206,7 +207,8 @@ def fit_error_model(error_mm, wear_mm, tyre, std_mm, tyre_std_mm: float, min_dri
     thetas = np.array([f[2] for f in fits])
     s2 = np.array([float(r @ r) / (len(r) - 2) for *_, r in fits])
     covs = [v * np.linalg.inv(A.T @ A) for v, (_, A, _, _) in zip(s2, fits, strict=True)]
-    trace = [np.mean(np.maximum(std[sel] ** 2 - tyre_std_mm**2, 0.0)) for sel, *_ in fits]
+    tau = np.broadcast_to(np.asarray(tyre_std_mm, float), keep.shape)[keep]  # per drive: who answered
+    trace = [np.mean(np.maximum(std[sel] ** 2 - tau[sel] ** 2, 0.0)) for sel, *_ in fits]
     sigma = np.cov(thetas.T) - np.mean(covs, axis=0)
     vals, vecs = np.linalg.eigh(0.5 * (sigma + sigma.T))
     sigma = (vecs * np.maximum(vals, 0.0)) @ vecs.T

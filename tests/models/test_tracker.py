@@ -202,3 +202,20 @@ def test_not_a_tracker_file_is_refused(tmp_path):
     (tmp_path / "x.json").write_text('{"kind": "something"}')
     with pytest.raises(TrackerFileError, match="not a tracker"):
         TyreTracker.load(tmp_path / "x.json")
+
+
+def test_a_drive_is_denoised_with_the_tau_of_the_estimator_that_answered():
+    """A drive the fusion answered has the fusion's tau: its per-revolution part s^2 - tau_f^2, not
+    s^2 - tau^2 of the headline estimator (which would count the fusion's larger tyre error as noise
+    that the drive's own revolutions carry)."""
+    drives = pd.DataFrame({"tyre_id": ["a", "a"], "drive_id": [1, 2], "odometer_km": [100.0, 900.0],
+                           "tread_depth_mm": [10.6, 10.5], "tread_depth_std_mm": [0.52, 0.52]})
+    common = dict(new_depth_mm=10.76, offset_std_mm=0.3, drive_std_mm=0.01, min_drive_std_mm=0.001)
+    mixed = TyreTracker(TrackerConfig(tyre_std_mm=0.4, fallback_tyre_std_mm=0.5, **common))
+    sd = {who: mixed.track(drives.assign(estimator=who))[0]["tread_depth_std_mm"].to_numpy()
+          for who in ("fusion", "strata")}
+    as_fusion = TyreTracker(TrackerConfig(tyre_std_mm=0.5, **common)).track(drives)[0]["tread_depth_std_mm"]
+    as_strata = TyreTracker(TrackerConfig(tyre_std_mm=0.4, **common)).track(drives)[0]["tread_depth_std_mm"]
+    np.testing.assert_allclose(sd["fusion"], as_fusion, rtol=1e-12)
+    np.testing.assert_allclose(sd["strata"], as_strata, rtol=1e-12)
+    assert sd["fusion"][1] < sd["strata"][1]  # less of its std is the drive's own noise (drive 1: new, known)
