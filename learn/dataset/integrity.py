@@ -71,22 +71,7 @@ def check_files(path: Path, manifest: dict) -> None:
     for shard in manifest["shards"]:
         repair = _fix(path)
         for kind in arrays:
-            f = shard_paths(path, shard["index"])[kind]
-            expected = (int(shard["n_traces"]), k)
-            if not f.is_file():
-                raise DatasetError(f"{f} is missing (listed in {path / MANIFEST}); {repair}")
-            try:
-                shape, fortran, dtype, offset = npy_header(f)
-            except (ValueError, OSError, SyntaxError) as err:
-                raise DatasetError(f"{f} has no valid .npy header ({err}); {repair}") from None
-            if dtype != np.dtype("<f4") or fortran or tuple(shape) != expected:
-                raise DatasetError(
-                    f"{f}: header says {dtype} {'Fortran' if fortran else 'C'}-order {tuple(shape)}, "
-                    f"the manifest float32 C-order {expected}; the file is corrupted; {repair}")
-            size = f.stat().st_size
-            if size != offset + 4 * expected[0] * expected[1]:
-                raise DatasetError(f"{f} has {size:,} bytes, its header needs "
-                                   f"{offset + 4 * expected[0] * expected[1]:,} (truncated?); {repair}")
+            _check_array(shard_paths(path, shard["index"])[kind], (int(shard["n_traces"]), k), repair)
         for name, info in shard["files"].items():  # arrays of other shapes (streams): their recorded shape
             if "shape" in info and name.endswith(".npy"):
                 _check_array(path / name, tuple(info["shape"]), repair)
@@ -94,15 +79,19 @@ def check_files(path: Path, manifest: dict) -> None:
 
 
 def _check_array(f: Path, expected: tuple, repair: str) -> None:
+    """A float32 C-order ``.npy`` file of shape ``expected`` whose size its header accounts for."""
     if not f.is_file():
-        raise DatasetError(f"{f} is missing; {repair}")
+        raise DatasetError(f"{f} is missing (listed in {f.parent / MANIFEST}); {repair}")
     try:
-        shape, fortran, dtype, _ = npy_header(f)
+        shape, fortran, dtype, offset = npy_header(f)
     except (ValueError, OSError, SyntaxError) as err:
         raise DatasetError(f"{f} has no valid .npy header ({err}); {repair}") from None
     if dtype != np.dtype("<f4") or fortran or tuple(shape) != expected:
         raise DatasetError(f"{f}: header says {dtype} {'Fortran' if fortran else 'C'}-order {tuple(shape)}, "
                            f"the manifest float32 C-order {expected}; the file is corrupted; {repair}")
+    size, need = f.stat().st_size, offset + 4 * int(np.prod(expected))
+    if size != need:
+        raise DatasetError(f"{f} has {size:,} bytes, its header needs {need:,} (truncated?); {repair}")
 
 
 def _listed(manifest: dict) -> dict:

@@ -9,6 +9,7 @@ import torch
 from learn.models.drive import Z90, DriveFusion, fuse, physical_interval, sub_drive_means
 from learn.models.drive_graph import DriveGraph
 from learn.models.drive_pool import fit_mean_pool
+from tests.helpers.drive_onnx import assert_onnx_matches_eager, tiny_gaussian_cnn
 
 
 def _drives(rng, n_drives=1000, n_traces=100, tau=0.15, c=2.0, offset=0.0, slope=1.0):
@@ -194,25 +195,10 @@ def test_drive_graph_exports_to_onnx_with_a_dynamic_trace_count(tmp_path):
 
 
 def test_learned_drive_graph_exports_to_onnx(tmp_path):
-    import onnxruntime as ort
-
-    from learn.deploy.export import export_drive_onnx
-    from learn.models.cnn import StrainCNN
-
-    torch.manual_seed(0)
-    net = StrainCNN(n_angles=256, channels=(4, 8), hidden=16, gaussian_nll=True).eval()
-    rng = np.random.default_rng(0)
-    e, t, ids = _embedded_drives(rng, n_tyres=40, n_embed=16)
+    net = tiny_gaussian_cnn()
+    e, t, ids = _embedded_drives(np.random.default_rng(0), n_tyres=40, n_embed=16)
     graph = DriveGraph(net, fit_mean_pool(e, t, ids, ids, ids >= 30, seed=0), DriveFusion()).eval()
-    path = export_drive_onnx(graph, tmp_path / "drive.onnx")
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    for n in (1, 50):
-        x = (1e-3 * torch.randn(n, 256), torch.full((n,), 230.0), torch.full((n,), 60.0))
-        got = sess.run(None, {"strain": x[0].numpy(), "pressure_kPa": x[1].numpy(), "speed_kmh": x[2].numpy()})
-        with torch.no_grad():
-            ref = graph(*x)
-        assert np.allclose(got[0], ref[0].numpy(), atol=1e-3) and np.allclose(got[1], ref[1].numpy(), atol=1e-4)
-        assert got[2][0] == ref[2][0]
+    assert_onnx_matches_eager(graph, tmp_path / "drive.onnx", sizes=(1, 50))
 
 
 def test_drives_outside_the_training_range_get_wider_intervals():

@@ -10,6 +10,7 @@ import torch
 from learn.models.drive import Z90, DriveFusion
 from learn.models.drive_graph import DriveGraph
 from learn.models.drive_strata import TRACTION_EDGES, fit_strata_pool, strata_features
+from tests.helpers.drive_onnx import assert_onnx_matches_eager, tiny_gaussian_cnn
 
 N_S = len(TRACTION_EDGES) + 1
 
@@ -126,23 +127,7 @@ def test_outside_the_envelope_the_graph_answers_with_the_fusion(fitted):
 
 
 def test_strata_drive_graph_exports_to_onnx(fitted, tmp_path):
-    import onnxruntime as ort
-
-    from learn.deploy.export import export_drive_onnx
-    from learn.models.cnn import StrainCNN
-
-    torch.manual_seed(0)
-    net = StrainCNN(n_angles=256, channels=(4, 8), hidden=16, gaussian_nll=True).eval()
+    net = tiny_gaussian_cnn()
     depth, load, embed, traction, truth, ids = _strata_drives(np.random.default_rng(4), n_tyres=60, n_embed=16)
     pool = fit_strata_pool(depth, load, embed, traction, truth, ids, ids, ids % 4, ids >= 48, seed=0)
-    graph = DriveGraph(net, pool, DriveFusion()).eval()
-    path = export_drive_onnx(graph, tmp_path / "drive.onnx")
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    assert [o.name for o in sess.get_outputs()] == ["tread_depth_mm", "tread_depth_std_mm", "in_range"]
-    for n in (1, 40):
-        x = (1e-3 * torch.randn(n, 256), torch.full((n,), 230.0), torch.full((n,), 60.0))
-        got = sess.run(None, {"strain": x[0].numpy(), "pressure_kPa": x[1].numpy(), "speed_kmh": x[2].numpy()})
-        with torch.no_grad():
-            ref = graph(*x)
-        assert np.allclose(got[0], ref[0].numpy(), atol=1e-3) and np.allclose(got[1], ref[1].numpy(), atol=1e-4)
-        assert got[2][0] == ref[2][0]
+    assert_onnx_matches_eager(DriveGraph(net, pool, DriveFusion()).eval(), tmp_path / "drive.onnx")
