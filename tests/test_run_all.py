@@ -31,3 +31,24 @@ def test_the_steps_environment_and_cpu_seconds(tmp_path):
     assert out.read_text() == "1"
     (step, wall, cpu), = run_all.TIMINGS
     assert step == "burn" and cpu > 0.05 and wall > 0  # the child's own CPU time, not the parent's
+
+
+def test_a_step_waits_for_the_steps_it_needs_and_is_skipped_after_their_failure(tmp_path):
+    log = tmp_path / "log"
+
+    def note(word, delay=0.0, code=0):
+        return _py(f"import time, sys; time.sleep({delay}); open({str(log)!r}, 'a').write({word!r} + ' '); "
+                   f"sys.exit({code})")
+
+    steps = [run_all.Step(note("data", 0.4), "data"),
+             run_all.Step(note("model"), "model", after=("data",)),
+             run_all.Step(note("other"), "other")]
+    run_all._run_steps(steps)
+    # "model" is listed before "other" but cannot start before "data" has ended: "other" takes the free slot
+    assert log.read_text().split() == ["other", "data", "model"]
+    log.write_text("")
+    broken = [run_all.Step(note("data", code=2), "data"), run_all.Step(note("model"), "model", after=("data",)),
+              run_all.Step(note("other", 0.2), "other")]
+    with pytest.raises(SystemExit, match="steps failed: data, model$"):
+        run_all._run_steps(broken)
+    assert sorted(log.read_text().split()) == ["data", "other"]  # the dependent step never ran

@@ -21,7 +21,9 @@ their own processes (``python -m learn.apps.<app>``), all with one job id
    ``data/life-heldout`` (``--config-name generate_life``: 24 tyres on the fleet from new to the
    limit, tracked drive by drive);
 2. trains each model with ``treadwear-train model=<name>`` in its own process (so that the
-   peak memory of each model is its own), run directories under ``runs/main/<stamp>/``;
+   peak memory of each model is its own), run directories under ``runs/main/<stamp>/``; steps
+   1-2 run two at a time on one core each, the CNN as soon as the default dataset is complete,
+   beside the drive datasets and then the feature models;
 3. re-evaluates the saved models with ``treadwear-evaluate`` and writes the combined report to
    ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file),
    with the drive-level section (tyres at held-out wear levels, one estimate per drive) and
@@ -36,7 +38,8 @@ import os
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..cli import EXTRAS, require
@@ -125,9 +128,10 @@ def _app(name: str) -> list[str]:
 
 #: (step, wall seconds, CPU seconds of its processes) of every step run so far (the closing table).
 TIMINGS: list[tuple[str, float, float]] = []
-#: Steps run side by side on a 2-core machine: the generation jobs (one worker each) and the
-#: feature models (one thread each) are mostly serial work, so two at a time keep both cores busy
-#: where one job with two workers would leave one idle in its start-up, finalising and last shard.
+#: Steps run side by side on a 2-core machine, one core each: the generation jobs (one worker each)
+#: and the models (one thread each) are mostly serial work, so two at a time keep both cores busy
+#: where one job with two workers would leave one idle in its start-up, finalising and last shard,
+#: and two threads of one small CNN would wait on each other whenever the other core is busy.
 SLOTS = 2
 ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
@@ -158,14 +162,45 @@ def _init_store(uri: str) -> None:
     check_store(uri, "--tracking-uri")
 
 
-def _run_side_by_side(steps: list[tuple[list[str], str]], env: dict | None = None) -> None:
-    """Run (command, step) pairs :data:`SLOTS` at a time, longest first as listed; exit after
-    all have ended if any failed (the results of the others stay: generation resumes)."""
+@dataclass(frozen=True)
+class Step:
+    """One step of the job: its command line, its name, extra environment and the steps it waits for."""
+
+    cmd: list[str]
+    name: str
+    env: dict | None = None
+    after: tuple[str, ...] = ()
+
+
+def _run_steps(steps: list[Step]) -> None:
+    """Run ``steps`` :data:`SLOTS` at a time: whenever a slot is free, the first listed step whose
+    ``after`` steps have all ended starts. A step that waits for a failed one does not run; exit
+    after all the others have ended if any failed (the results of the others stay: generation
+    resumes)."""
+    names = {s.name for s in steps}
+    pending, running, ended, failed = list(steps), {}, set(), []
     with ThreadPoolExecutor(max_workers=SLOTS) as pool:
-        codes = list(pool.map(lambda s: _step(*s, env), steps))
-    failed = [step for (_, step), code in zip(steps, codes) if code != 0]
+        while pending or running:
+            for s in [s for s in pending if any(a in failed for a in s.after)]:
+                pending.remove(s)
+                failed.append(s.name)
+            ready = [s for s in pending if all(a in ended or a not in names for a in s.after)]
+            for s in ready[:SLOTS - len(running)]:
+                pending.remove(s)
+                running[pool.submit(_step, s.cmd, s.name, s.env)] = s
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                s = running.pop(future)
+                (ended.add if future.result() == 0 else failed.append)(s.name)
     if failed:
         sys.exit(f"steps failed: {', '.join(failed)}")
+
+
+def _run_side_by_side(steps: list[tuple[list[str], str]], env: dict | None = None) -> None:
+    """(command, step) pairs, :data:`SLOTS` at a time in the order listed (:func:`_run_steps`)."""
+    _run_steps([Step(cmd, name, env) for cmd, name in steps])
 
 
 def main(argv=None) -> int:
@@ -190,10 +225,11 @@ def main(argv=None) -> int:
     job = os.environ.setdefault(JOB_ID_ENV, new_job_id())  # inherited by every step
     data = Path(args.data_dir)
     t0 = time.perf_counter()
-    steps = []  # generation: every dataset not yet complete, two jobs at a time, one worker each
+    gen = f"generate {data.name}"
+    steps = []  # every dataset not yet complete (one worker each), then the models
     if not (data / "manifest.json").exists():
-        steps.append(([*_app("generate"), f"out_dir={data}", "progress=false", "workers=1",
-                       f"mlflow.tracking_uri={uri}", *args.generate], f"generate {data.name}"))
+        steps.append(Step([*_app("generate"), f"out_dir={data}", "progress=false", "workers=1",
+                           f"mlflow.tracking_uri={uri}", *args.generate], gen))
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
     if drives is not None:
         train_levels, heldout = wear_split()
@@ -214,24 +250,28 @@ def main(argv=None) -> int:
         for out, overrides in jobs:
             if not (out / "manifest.json").exists():
                 config = "generate_life" if out.name.startswith("life") else "generate_drives"
-                steps.append(([*_app("generate"), "--config-name", config, f"out_dir={out}", *overrides,
-                               "progress=false", "workers=1", f"mlflow.tracking_uri={uri}"], f"generate {out.name}"))
-    if steps and steps[0][1] == f"generate {data.name}":  # beside the two large drive sets, not before
-        steps.insert(min(2, len(steps) - 1), steps.pop(0))
-    if len(steps) > 1:  # the store and its experiments exist before steps write to it side by side
-        _init_store(uri)
-    _run_side_by_side(steps)
+                steps.append(Step([*_app("generate"), "--config-name", config, f"out_dir={out}", *overrides,
+                                   "progress=false", "workers=1", f"mlflow.tracking_uri={uri}"],
+                                  f"generate {out.name}"))
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = Path(args.out) / "main" / stamp
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
               "experiment=default"]
     run_dirs = {name: base / f"train_{name}" for name in args.models}
-    train = {name: [*_app("train"), f"model={name}", f"hydra.run.dir={run_dirs[name]}", *common, *args.train]
-             for name in args.models}
-    for name in [n for n in args.models if n.startswith("cnn")]:  # the CNNs use both cores
-        _run(train[name], step=f"train {name}")
-    _run_side_by_side([([*train[n], "torch_threads=1"], f"train {n}") for n in args.models if not n.startswith("cnn")],
-                      env=ONE_THREAD)
+    # Every model trains on one thread beside another step: the small CNN gains little from a
+    # second thread and loses much when the other core is busy. The CNNs start as soon as the
+    # dataset is complete (the longest steps); the drive datasets and the feature models share
+    # the other core.
+    alone = len(steps) + len(args.models) == 1
+    train = [Step([*_app("train"), f"model={n}", f"hydra.run.dir={run_dirs[n]}", *common, *args.train,
+                   *([] if alone else ["torch_threads=1"])], f"train {n}", None if alone else ONE_THREAD, (gen,))
+             for n in args.models]
+    cnns = [t for t in train if t.name.startswith("train cnn")]
+    head = 2 if steps and steps[0].name == gen else 0  # the dataset and the largest drive set first
+    steps = steps[:head] + cnns + steps[head:] + [t for t in train if t not in cnns]
+    if len(steps) > 1:  # the store and its experiments exist before steps write to it side by side
+        _init_store(uri)
+    _run_steps(steps)
     run_dirs = [str(run_dirs[n]) for n in args.models]
     _run([*_app("evaluate"), f"run_dirs=[{','.join(run_dirs)}]",
           f"latest_dir={Path(args.out) / 'latest'}", f"hydra.run.dir={base / 'evaluate'}",
