@@ -1,7 +1,9 @@
 """Evaluation of saved models (``scripts/evaluate.py``) and the main job (``scripts/run_all.py``).
 
-:func:`evaluate` reloads every model from its training run directory (``model/cnn.pt`` or
-``model/<name>.skops``), predicts the validation and held-out traces of the dataset, and writes
+:func:`evaluate` takes every model's predictions of the validation and held-out traces of the
+dataset from its training run directory where the run made them on the same traces
+(:func:`run_predictions`), and otherwise reloads the model (``model/cnn.pt`` or
+``model/<name>.skops``) and predicts them; it writes
 one combined ``report.json`` / ``report.md`` (schema: :mod:`learn.experiment.report`; report.md
 embeds the figures, copied into ``figures/`` next to it by :mod:`learn.experiment.figures`) into
 its own run directory and, optionally, ``latest_dir`` (``runs/latest``) together with the
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from hydra.utils import instantiate
 from omegaconf import DictConfig, ListConfig
@@ -22,12 +25,12 @@ from ..io import atomic_write
 from ..models.artifacts import JobDir, RunDir, load_predictor
 from .datamodule import open_checked
 from .figures import copy_figures, gather_figures
-from .metrics import prediction_frame, summarise
+from .metrics import CONTEXT_COLUMNS, prediction_frame, summarise
 from .report import summary_table, write_report
 from .schema import EvaluateConfig, check
 from .train import run_dir_of
 
-__all__ = ["evaluate", "SHORTFALL_NOTES"]
+__all__ = ["evaluate", "run_predictions", "SHORTFALL_NOTES"]
 
 #: Where the models fall short and why (goes into report.md).
 SHORTFALL_NOTES = """\
@@ -81,12 +84,19 @@ def evaluate(cfg: DictConfig) -> dict:
             raise ConfigError(f"{d} was trained with held-out levels {meta['heldout']}, but this "
                              f"evaluation holds out {report['heldout']}: its training saw levels "
                              "this report would call held out")
-        name, _, predict = load_predictor(d)
-        name = meta.get("name", name)
+        # The run's own predictions, when they are of these traces; else the saved model predicts.
+        saved = run_predictions(d, ds.labels, sets) if meta.get("name") else None
+        if saved is None:
+            name, _, predict = load_predictor(d)
+            name = meta.get("name", name)
+        else:
+            name = meta["name"]
         per_set = {}
         for set_name, ix in sets.items():
-            mean, std = predict(ds, ix)
-            frame = prediction_frame(ds.labels, ix, mean, std, set_name)
+            if saved is None:
+                frame = prediction_frame(ds.labels, ix, *predict(ds, ix), set_name)
+            else:
+                frame = saved[saved["set"] == set_name].reset_index(drop=True)
             frame.insert(0, "model", name)
             frames.append(frame)
             per_set[set_name] = summarise(frame, cfg.evaluate.slip_bins, cfg.evaluate.load_bins_N)
@@ -124,6 +134,30 @@ def evaluate(cfg: DictConfig) -> dict:
     print(summary_table(report))
     print(f"\nreport: {mpath.resolve()} and {jpath.resolve()}")
     return report
+
+
+def run_predictions(run_dir, labels: pd.DataFrame, sets: dict) -> pd.DataFrame | None:
+    """The predictions a training run wrote for exactly these traces of this dataset, or None.
+
+    A training run predicts its validation and held-out traces once it is trained
+    (``predictions.parquet``, by the model it saved); they are reused when the run's sets hold the
+    same traces in the same order and every label column there equals ``labels`` (the dataset
+    now at ``data.path``), so each model predicts each trace once per job. Anything else
+    (another split, a regenerated dataset, a file from an older layout) is predicted again.
+    """
+    path = RunDir(run_dir).predictions
+    if not path.exists():
+        return None
+    frame = pd.read_parquet(path)
+    expected = np.concatenate([np.asarray(ix, dtype=np.int64) for ix in sets.values()])
+    names = np.repeat(list(sets), [len(ix) for ix in sets.values()])
+    if (len(frame) != len(expected) or not np.array_equal(frame["trace_index"].to_numpy(), expected)
+            or not np.array_equal(frame["set"].to_numpy(dtype=str), names)):
+        return None
+    truth = labels.iloc[expected][list(CONTEXT_COLUMNS)].reset_index(drop=True)
+    if not all(np.array_equal(frame[c].to_numpy(), truth[c].to_numpy(), equal_nan=True) for c in CONTEXT_COLUMNS):
+        return None
+    return frame
 
 
 def _log_evaluation(cfg, report, out_dir, ds, figures):
