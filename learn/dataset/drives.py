@@ -21,9 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
-from scipy.signal import fftconvolve
-from scipy.special import ndtri
 
 from ..config import ConfigError, check_keys, integer, number, value_range
 from .cycles import CYCLES, cycle_speed_kmh
@@ -87,6 +84,8 @@ class TyrePlan:
         permutation), so counts per level differ by at most one and the first tyres' levels do
         not depend on how many tyres there are.
         """
+        from scipy.special import ndtri  # scipy: imported where a drive layout needs it, not by the traces' workers
+
         L = len(self.wear_levels_mm)
         blocks = -(-n_tyres // L)
         level = np.concatenate([
@@ -321,6 +320,8 @@ class DrivePlan:
     def _speed_1hz(self, drives, v_cycle, noise, margin):
         """The drivers' speed samples at 1 Hz [m/s] (n_drives, n_1hz): cycle x scale x (1 + eps),
         eps the style's smooth relative perturbation (clipped at 3 sigma), capped at its top speed."""
+        from scipy.signal import fftconvolve
+
         v = drives["speed_scale"][:, None] * v_cycle
         j = np.arange(-margin, margin + 1)
         for k, s in enumerate(self.styles):
@@ -336,6 +337,8 @@ class DrivePlan:
         return v
 
     def _revolutions(self, drives, v_cycle, noise, margin, sec_len, sec_mu):
+        from scipy.interpolate import PchipInterpolator
+
         t1 = np.arange(v_cycle.shape[1], dtype=float)
         v = self._speed_1hz(drives, v_cycle, noise, margin)
         profile = PchipInterpolator(t1, v.T, axis=0)  # C1, no overshoot: v >= 0 between samples

@@ -85,11 +85,13 @@ def compose_life_config(overrides=()):
     return compose("generate_life", overrides)
 
 
-def generate_shard(job: Job | DriveJob, index: int) -> dict:
+def generate_shard(job: Job | DriveJob, index: int, points=None) -> dict:
     """Compute and write shard ``index``; return its record (single-threaded, deterministic).
 
     Traces are computed in fixed blocks of :data:`BLOCK` and written straight into the shard's
     memory-mapped temporary file; sensor draws come from ``SeedSequence(seed, (1, index))``.
+    ``points``: the shard's design points (:meth:`SamplingPlan.unit_points`) when the caller drew
+    them (the local pool's parent does, so that its workers never import scipy.stats).
     A :class:`DriveJob`'s shard (whole drives) is made by :func:`generate_drive_shard`.
     """
     from threadpoolctl import threadpool_limits
@@ -100,7 +102,7 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
     t0 = time.perf_counter()
     start, n = job.shard_rows(index)
     check_free_space(job.out_dir, shard_bytes(n, job.n_angles, job.store_clean), f"shard {index}")
-    labels = job.plan.draw(job.tire, job.seed, start, n, index)
+    labels = job.plan.draw(job.tire, job.seed, start, n, index, points)
     inputs = physics_inputs(labels)
     t_draw, physics_s, sensor_s = time.perf_counter() - t0, 0.0, 0.0  # where a shard's time goes
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
@@ -203,7 +205,10 @@ def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress
             made += record["n_traces"]
             bar.update(job.shard_rows(record["shard"])[1])
 
-        run_pool(generate_shard, job, pending, workers, done, pids)
+        def points(i):  # the design points of shard i, drawn here (this process has scipy.stats)
+            return () if isinstance(job, DriveJob) else (job.plan.unit_points(job.seed, *job.shard_rows(i), i),)
+
+        run_pool(generate_shard, job, pending, workers, done, pids, points)
     return made
 
 

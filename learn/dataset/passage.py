@@ -98,19 +98,35 @@ def passage_crossings(traces: np.ndarray, fraction: float = THRESHOLD_FRACTION) 
         ``passage``, ``rise``, ``fall``: angles [rad] in [-pi, pi) (``passage`` 0 where no pulse is
         found); ``found``: both crossings found.
     """
-    x = np.asarray(traces, np.float64)
+    from .sensor_kernels import passage_rows  # numba: imported by the callers that detect, not by learn.signal
+
+    x = np.asarray(traces)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float64)
     n, K = x.shape
-    peak = np.argmax(x, axis=1)
-    lag = peak - K // 2  # roll so that the peak sits at column K // 2
-    rolled = np.take_along_axis(x, (np.arange(K)[None, :] + lag[:, None]) % K, axis=1)
-    c = crossings(rolled, np.median(x, axis=1), fraction)
+    lag, rise, fall = np.empty(n, np.int64), np.empty(n), np.empty(n)
+    found = np.empty(n, bool)
+    if not passage_rows(np.ascontiguousarray(x), float(fraction), lag, rise, fall, found):
+        lag, rise, fall, found = _rolled_crossings(np.asarray(x, np.float64), fraction)
 
     def angle(index):  # grid index (any real) -> angle in [-pi, pi)
         return (2 * math.pi * (index + lag) / K) % (2 * math.pi) - math.pi
 
-    found = c["found"]
-    return {"passage": np.where(found, angle(0.5 * (c["rise"] + c["fall"])), 0.0), "rise": angle(c["rise"]),
-            "fall": angle(c["fall"]), "found": found}
+    return {"passage": np.where(found, angle(0.5 * (rise + fall)), 0.0), "rise": angle(rise),
+            "fall": angle(fall), "found": found}
+
+
+def _rolled_crossings(x: np.ndarray, fraction: float):
+    """(lag, rise, fall, found) of :func:`passage_crossings` with numpy: each row rolled by ``lag``
+    so that its peak sits at column K // 2, then :func:`crossings` (rise and fall in rolled columns).
+
+    The reference of the compiled :func:`learn.dataset.sensor_kernels.passage_rows` (the same bits
+    for finite rows), and the path for rows with non-finite samples."""
+    n, K = x.shape
+    lag = np.argmax(x, axis=1) - K // 2
+    rolled = np.take_along_axis(x, (np.arange(K)[None, :] + lag[:, None]) % K, axis=1)
+    c = crossings(rolled, np.median(x, axis=1), fraction)
+    return lag, c["rise"], c["fall"], c["found"]
 
 
 def passage_angle(traces: np.ndarray, fraction: float = THRESHOLD_FRACTION) -> tuple[np.ndarray, np.ndarray]:
@@ -157,5 +173,8 @@ def shift(traces: np.ndarray, angle) -> np.ndarray:
     x = np.asarray(traces, np.float64)
     K = x.shape[1]
     X = np.fft.rfft(x, axis=1)
-    X *= np.exp(1j * np.outer(np.asarray(angle, np.float64), np.arange(X.shape[1])))
+    ramp = np.empty(X.shape, complex)  # exp(i angle k), from i (angle k) made in place
+    ramp.real = 0.0
+    np.multiply(np.asarray(angle, np.float64).reshape(-1, 1), np.arange(X.shape[1]), out=ramp.imag)
+    X *= np.exp(ramp, out=ramp)
     return np.fft.irfft(X, n=K, axis=1)

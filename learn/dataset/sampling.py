@@ -18,7 +18,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
 from physics import TireParameters, simulate_batch
 from physics.contact import unitire_coefficients
@@ -146,6 +145,8 @@ class SamplingPlan:
         shard layout of the same traces). ``random``: uniforms from (seed, shard).
         """
         if self.design == "sobol":
+            from scipy.stats import qmc  # scipy.stats: ~1 s of import, only where points are drawn
+
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
             engine = qmc.Sobol(self.n_dimensions, scramble=True, seed=rng)
             with warnings.catch_warnings():
@@ -156,9 +157,12 @@ class SamplingPlan:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0, shard)))
         return rng.random((n, self.n_dimensions))
 
-    def draw(self, tire: TireParameters, seed: int, start: int, n: int, shard: int) -> dict:
-        """Label columns (name -> array of length n) for traces ``start .. start + n - 1``."""
-        u = dict(zip(DIMENSIONS, self.unit_points(seed, start, n, shard).T, strict=True))
+    def draw(self, tire: TireParameters, seed: int, start: int, n: int, shard: int, points=None) -> dict:
+        """Label columns (name -> array of length n) for traces ``start .. start + n - 1``.
+
+        ``points``: their :meth:`unit_points` when the caller has drawn them already."""
+        points = self.unit_points(seed, start, n, shard) if points is None else points
+        u = dict(zip(DIMENSIONS, np.asarray(points).T, strict=True))
         levels = np.asarray(self.wear_levels_mm)
         level = np.minimum((u["wear"] * len(levels)).astype(np.int64), len(levels) - 1)
         out = {"trace_id": np.arange(start, start + n, dtype=np.int64), "wear_level": level,

@@ -49,6 +49,7 @@ import numpy as np
 
 from ..config import ConfigError, check_keys, number
 from .passage import THRESHOLD_FRACTION, passage_angle, shift
+from .sensor_kernels import detrend, record, retrend
 
 __all__ = ["SensorModel", "SENSOR_LABEL_UNITS", "TRIGGERS"]
 
@@ -215,16 +216,20 @@ class SensorModel:
 
     @staticmethod
     def _at_passage(recorded, drift):
-        """Recorded revolutions advanced to their detected passage, and its angle [rad] (module doc)."""
+        """Recorded revolutions advanced to their detected passage, and its angle [rad] (module doc).
+
+        The drift ramp is taken out before the shift and put back after it, in one pass each."""
         n, K = recorded.shape
         out = np.empty((n, K), np.float32)
         angle = np.empty(n)
         ramp = np.arange(K) / K - 0.5
+        work = np.empty((min(n, _BLOCK), K))
         for s in range(0, n, _BLOCK):
             sl = slice(s, min(s + _BLOCK, n))
             angle[sl], _ = passage_angle(recorded[sl], THRESHOLD_FRACTION)
-            baseline = np.outer(drift[sl], ramp)
-            out[sl] = shift(recorded[sl] - baseline, angle[sl]) + baseline
+            y = work[:sl.stop - s]
+            detrend(recorded[sl], drift[sl], ramp, y)
+            retrend(shift(y, angle[sl]), drift[sl], ramp, out[sl])
         return out, angle
 
     def _on_grid(self, clean, gain, offset, drift, jitter, rng, band_limit):
@@ -238,12 +243,12 @@ class SensorModel:
             x = np.fft.irfft(X, n=K, axis=1)
         else:
             x = clean * gain[:, None] + offset[:, None]
-        x += np.outer(drift, np.arange(K) / K - 0.5)
-        out = x.astype(np.float32)
+        noise = np.empty((0, K), np.float32)
         if self.noise_ue_rms > 0:
             noise = rng.standard_normal((n, K), dtype=np.float32)
-            noise *= np.float32(self.noise_ue_rms * _UE)
-            out += noise
+        # out = float32(x + drift ramp) + noise (noise_ue_rms [ue] as float32) in one pass
+        out = np.empty((n, K), np.float32)
+        record(x, drift, np.arange(K) / K - 0.5, noise, np.float32(self.noise_ue_rms * _UE), out)
         return out
 
     def _sampled(self, clean, omega, gain, offset, drift, jitter, phase, rng):

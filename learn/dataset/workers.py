@@ -16,7 +16,7 @@ import os
 import signal
 import threading
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
@@ -89,27 +89,44 @@ def _describe(procs, unfinished: list[int], out_dir: Path) -> str:
             "its temporary files were removed and complete shards are kept: re-run to resume")
 
 
-def run_pool(fn, job, pending: list[int], workers: int, on_result, pids: set[int]) -> None:
-    """Run ``fn(job, i)`` for every ``i`` of ``pending`` on ``workers`` spawned processes.
+def run_pool(fn, job, pending: list[int], workers: int, on_result, pids: set[int], args=None) -> None:
+    """Run ``fn(job, i, *args(i))`` for every ``i`` of ``pending`` on ``workers`` spawned processes.
 
-    ``on_result`` gets each result; the workers' pids are added to ``pids``. The first error
-    of a shard is raised after the shards in flight have ended (pending ones are cancelled); a
-    worker that dies abruptly raises :class:`WorkerDiedError`.
+    ``on_result`` gets each result; the workers' pids are added to ``pids``. ``args`` (optional)
+    makes a shard's further arguments here, in this process, once the workers are starting (their
+    imports run meanwhile) and right before the shard is queued; at most two shards per worker
+    are queued at a time. The first error of a shard is raised after the shards in flight have
+    ended (pending ones are not started); a worker that dies abruptly raises
+    :class:`WorkerDiedError`.
     """
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=_init_worker,
+    n = min(workers, len(pending))
+    queue = iter(pending)
+    futures: dict = {}
+    with ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_worker,
                              initargs=(os.getpid(),)) as pool:
-        futures = {pool.submit(fn, job, i): i for i in pending}
-        procs = list((pool._processes or {}).values())  # every worker is started by the submits
+
+        def submit() -> set:
+            i = next(queue, None)
+            if i is None:
+                return set()
+            f = pool.submit(fn, job, i, *(args(i) if args is not None else ()))
+            futures[f] = i
+            return {f}
+
+        for _ in range(n):  # each submit starts one worker (none is idle yet)
+            pool.submit(os.getpid)
+        procs = list((pool._processes or {}).values())
         pids.update(p.pid for p in procs)
-        remaining = set(futures)
         try:
+            remaining = set().union(*(submit() for _ in range(2 * n)))
             while remaining:
-                done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
+                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
                 for f in done:
                     if f.exception() is not None:
                         raise f.exception()
                     on_result(f.result())
+                    remaining |= submit()
         except BrokenProcessPool:
             unfinished = sorted(i for f, i in futures.items() if not f.done() or f.exception() is not None)
             raise WorkerDiedError(_describe(procs, unfinished, job.out_dir)) from None
