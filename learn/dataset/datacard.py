@@ -9,7 +9,7 @@ import numpy as np
 from ..io import atomic_write
 from .storage import shard_paths
 
-__all__ = ["example_figure", "write_datacard", "FIGURE"]
+__all__ = ["example_figure", "write_datacard", "preload", "FIGURE"]
 
 FIGURE = "figures/examples_by_wear.png"
 _REFERENCE = {"load_N": 3800.0, "pressure_kPa": 230.0, "speed_kmh": 60.0, "slip_ratio": -0.03}
@@ -32,6 +32,20 @@ def _card_view(labels, job):
     layout's ``card_view``) bins it."""
     view = getattr(job, "card_view", None)
     return view(labels) if view is not None else (labels, list(job.wear_levels_mm))
+
+
+def preload() -> None:
+    """Import the plotting stack of :func:`example_figure` (matplotlib, Agg) ahead of it, if present.
+
+    A generation run calls it in a thread once fewer shards remain than it has workers, so the
+    import (about 0.5 s of CPU) runs on a core that would idle, not after the shards."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot  # noqa: F401
+    except ImportError:  # the data card's figure then fails with the usual message
+        pass
 
 
 def example_figure(out_dir: Path, labels, job) -> Path:

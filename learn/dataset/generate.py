@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -42,6 +43,7 @@ from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
 from ..io import FileLock, flatten, read_json, remove_temp_files, temp_target, write_json
+from . import datacard
 from .drive_job import DriveJob, build_drive_job
 from .drive_shard import generate_drive_shard
 from .integrity import IncompleteDatasetError, check_files, read_manifest
@@ -200,10 +202,15 @@ def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress
                 bar.update(job.shard_rows(i)[1])
             return made
 
+        finished = []
+
         def done(record):
             nonlocal made
             made += record["n_traces"]
             bar.update(job.shard_rows(record["shard"])[1])
+            finished.append(record["shard"])
+            if len(finished) == len(pending) - min(workers, len(pending)) + 1:  # a worker idles from now on
+                threading.Thread(target=datacard.preload, daemon=True).start()
 
         def points(i):  # the design points of shard i, drawn here (this process has scipy.stats)
             return () if isinstance(job, DriveJob) else (job.plan.unit_points(job.seed, *job.shard_rows(i), i),)
