@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -42,6 +43,7 @@ from physics import simulate_batch
 
 from ..config import ConfigError, compose, to_container
 from ..io import FileLock, flatten, read_json, remove_temp_files, temp_target, write_json
+from . import datacard
 from .drive_job import DriveJob, build_drive_job
 from .drive_shard import generate_drive_shard
 from .integrity import IncompleteDatasetError, check_files, read_manifest
@@ -85,11 +87,13 @@ def compose_life_config(overrides=()):
     return compose("generate_life", overrides)
 
 
-def generate_shard(job: Job | DriveJob, index: int) -> dict:
+def generate_shard(job: Job | DriveJob, index: int, points=None) -> dict:
     """Compute and write shard ``index``; return its record (single-threaded, deterministic).
 
     Traces are computed in fixed blocks of :data:`BLOCK` and written straight into the shard's
     memory-mapped temporary file; sensor draws come from ``SeedSequence(seed, (1, index))``.
+    ``points``: the shard's design points (:meth:`SamplingPlan.unit_points`) when the caller drew
+    them (the local pool's parent does, so that its workers never import scipy.stats).
     A :class:`DriveJob`'s shard (whole drives) is made by :func:`generate_drive_shard`.
     """
     from threadpoolctl import threadpool_limits
@@ -100,7 +104,7 @@ def generate_shard(job: Job | DriveJob, index: int) -> dict:
     t0 = time.perf_counter()
     start, n = job.shard_rows(index)
     check_free_space(job.out_dir, shard_bytes(n, job.n_angles, job.store_clean), f"shard {index}")
-    labels = job.plan.draw(job.tire, job.seed, start, n, index)
+    labels = job.plan.draw(job.tire, job.seed, start, n, index, points)
     inputs = physics_inputs(labels)
     t_draw, physics_s, sensor_s = time.perf_counter() - t0, 0.0, 0.0  # where a shard's time goes
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
@@ -198,12 +202,20 @@ def _make_shards(job: Job | DriveJob, pending: list[int], workers: int, progress
                 bar.update(job.shard_rows(i)[1])
             return made
 
+        finished = []
+
         def done(record):
             nonlocal made
             made += record["n_traces"]
             bar.update(job.shard_rows(record["shard"])[1])
+            finished.append(record["shard"])
+            if len(finished) == len(pending) - min(workers, len(pending)) + 1:  # a worker idles from now on
+                threading.Thread(target=datacard.preload, daemon=True).start()
 
-        run_pool(generate_shard, job, pending, workers, done, pids)
+        def points(i):  # the design points of shard i, drawn here (this process has scipy.stats)
+            return () if isinstance(job, DriveJob) else (job.plan.unit_points(job.seed, *job.shard_rows(i), i),)
+
+        run_pool(generate_shard, job, pending, workers, done, pids, points)
     return made
 
 
