@@ -1,55 +1,32 @@
 """Drive-level evaluation end to end on tiny settings: drive data, a tiny NLL CNN, evaluate with
-``drives.path``, export ``drive.onnx``, and ``scripts/predict.py`` writing one row per drive."""
+``drives.path``, export ``drive.onnx``, and ``scripts/predict.py``'s task writing one row per drive
+(the shared ``drive_life`` fixture of conftest.py)."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from omegaconf import open_dict
 
-from learn.deploy.export_run import export_run
-from learn.experiment.evaluate import evaluate
 from learn.experiment.report import validate_report
-from tests.helpers import ROOT
-from tests.helpers.training import _cfg, _train
+from tests.helpers.runs import predict_app, predict_in_process
 
-#: One worker runs this module, so that its fixtures (drive data, a trained CNN, an evaluation) are
-#: made once (pyproject: --dist loadgroup).
+#: One worker runs this module and test_life.py, so that their fixture (drive data, a trained CNN, an
+#: evaluation, an export) is made once (pyproject: --dist loadgroup).
 pytestmark = pytest.mark.xdist_group("drive-evaluation")
 
 
 @pytest.fixture(scope="module")
-def drives(tmp_path_factory):
-    out = tmp_path_factory.mktemp("drives") / "d"
-    cmd = [sys.executable, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={out}",
-           "fleet=passenger_205_55r16", "n_drives=48", "tyres.drives_per_tyre=2", "drive.duration_s=300",
-           "drive.revolution_rate_Hz=0.5",
-           "storage.n_angles=256",
-           "storage.drives_per_shard=24", "mlflow.enabled=false", "progress=false", "workers=1",
-           f"hydra.run.dir={out.parent / 'h'}"]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return out
+def drives(drive_life):
+    return drive_life["drives"]
 
 
 @pytest.fixture(scope="module")
-def evaluated(drives, tiny, tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("eval")
-    run = _train("cnn_nll", tiny, tmp, ["logger=none"])["run_dir"]
-    latest = tmp / "latest"
-    cfg = _cfg("evaluate", tiny, tmp, [f"run_dirs=[{run}]", f"latest_dir={latest}", f"drives.path={drives}",
-                                       "drives.model=cnn_nll", "drives.duration_s=300",
-                                       "logger=none"], run_name="evaluate")
-    with open_dict(cfg):
-        cfg.hydra = None
-    cfg.paths.output_dir = str(tmp / "evaluate")
-    return evaluate(cfg), latest, tmp
+def evaluated(drive_life):
+    return drive_life["report"], drive_life["latest"], drive_life["tmp"]
 
 
 def test_report_has_the_drives_section(evaluated, drives):
@@ -115,19 +92,15 @@ def test_no_heldout_drive_reaches_calibration(evaluated, drives):
     assert Path(runs["drive_dir"]).name == "drive"
 
 
-def test_drive_export_and_per_drive_predictions(evaluated, tmp_path):
-    _, latest, tmp = evaluated
-    out = tmp / "export"
-    summary = export_run(latest, out, registry=None, n_parity=16, quantize=False, tolerance={
-        "tread_depth_mm": 1e-3, "load_N": 0.5}, log=lambda *_: None)
+def test_drive_export_and_per_drive_predictions(drive_life, tmp_path, capsys):
+    out, summary = drive_life["export"], drive_life["export_summary"]
     assert summary["drive"]["parity_mm"] < 1e-3
     card = json.loads((out / "drive.card.json").read_text())
     assert card["kind"] == "drive" and "validity_range" in card
     pred = tmp_path / "drives.csv"
-    done = subprocess.run([sys.executable, "scripts/predict.py", f"model={out / 'drive.onnx'}",
-                           f"input={out / 'heldout_drives_sample.npz'}", f"output={pred}"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=240)
-    assert done.returncode == 0, done.stderr
+    code, _, err = predict_in_process(predict_app(), capsys, model=out / "drive.onnx",
+                                      input=out / "heldout_drives_sample.npz", output=pred)
+    assert code == 0, err
     frame = pd.read_csv(pred)
     with np.load(out / "heldout_drives_sample.npz") as z:
         ids, n = np.unique(z["drive_id"], return_counts=True)

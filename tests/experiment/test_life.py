@@ -5,53 +5,31 @@ tyres, evaluate with ``drives.path`` + ``life.path`` (report ``life``), export `
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
-from omegaconf import open_dict
 
 from learn.data import make_tiny_life_dataset, open_dataset
-from learn.deploy.export_run import export_run
-from learn.experiment.evaluate import evaluate
 from learn.experiment.life import TYRE_COLUMNS, check_disjoint_tyres, split_tyres
 from learn.experiment.report import validate_report
-from tests.helpers import ROOT
-from tests.helpers.training import _cfg, _train
+from tests.helpers.runs import predict_app, predict_in_process
+from tests.helpers.training import DRIVES_SEED, LIFE
 
-LIFE = ("life.end_wear_mm=4.0", "life.wear_rate_mm_per_1000km.min=1.0", "life.wear_rate_mm_per_1000km.max=2.0",
-        "life.drive_interval_km.min=400", "life.drive_interval_km.max=800", "life.installation_drives=3",
-        "life.phase_km.min=500", "life.phase_km.max=1500")
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("life_e2e")
-    fit = tmp / "fit"
-    cmd = [sys.executable, "scripts/generate.py", "--config-name", "generate_drives", f"out_dir={fit}",
-           "n_drives=26", "seed=11", "tyres.drives_per_tyre=2", "drive.duration_s=120", "storage.n_angles=256",
-           "storage.drives_per_shard=13", "mlflow.enabled=false", "progress=false", "workers=1",
-           f"hydra.run.dir={tmp / 'h'}"]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
-    make_tiny_life_dataset(tmp / "life", n_tyres=6, seed=12, duration_s=60.0, drives_per_shard=8, overrides=LIFE)
-    return tmp, fit, tmp / "life"
+#: One worker runs this module and test_drives.py, so that their fixture (drive data, a trained CNN, an
+#: evaluation, an export) is made once (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("drive-evaluation")
 
 
 @pytest.fixture(scope="module")
-def evaluated(data, tiny):
-    tmp, fit, life = data
-    run = _train("cnn_nll", tiny, tmp, ["logger=none"])["run_dir"]
-    latest = tmp / "latest"
-    cfg = _cfg("evaluate", tiny, tmp, [f"run_dirs=[{run}]", f"latest_dir={latest}", f"drives.path={fit}",
-                                       "drives.model=cnn_nll", "drives.duration_s=60", f"life.path={life}",
-                                       "life.n_plot_tyres=2", "logger=none"], run_name="evaluate")
-    with open_dict(cfg):
-        cfg.hydra = None
-    cfg.paths.output_dir = str(tmp / "evaluate")
-    return evaluate(cfg), latest, tmp
+def data(drive_life):
+    """(root, the fitting drives, the life dataset)."""
+    return drive_life["tmp"], drive_life["drives"], drive_life["life"]
+
+
+@pytest.fixture(scope="module")
+def evaluated(drive_life):
+    return drive_life["report"], drive_life["latest"], drive_life["tmp"]
 
 
 def test_report_has_the_life_section(evaluated, data):
@@ -78,7 +56,7 @@ def test_life_tyres_never_reach_fitting(data, tmp_path):
     _, fit, life = data
     life_lab, fit_lab = open_dataset(life).labels, open_dataset(fit).labels
     check_disjoint_tyres(life_lab, fit_lab, life, fit)  # other seed: other tyres
-    same = make_tiny_life_dataset(tmp_path / "same", n_tyres=2, seed=11, duration_s=30.0, overrides=LIFE)
+    same = make_tiny_life_dataset(tmp_path / "same", n_tyres=2, seed=DRIVES_SEED, duration_s=30.0, overrides=LIFE)
     with pytest.raises(ValueError, match="shares .* tyre"):  # the fitting dataset's seed: its tyres
         check_disjoint_tyres(same.labels, fit_lab, tmp_path / "same", fit)
     assert set(TYRE_COLUMNS) <= set(life_lab.columns)
@@ -86,11 +64,8 @@ def test_life_tyres_never_reach_fitting(data, tmp_path):
     assert not set(calib) & set(scored) and len(calib) == 5 and len(scored) == 5
 
 
-def test_export_and_tracked_predictions_resume_like_one_pass(evaluated, tmp_path):
-    _, latest, tmp = evaluated
-    out = tmp / "export"
-    summary = export_run(latest, out, registry=None, n_parity=16, quantize=False, tolerance={
-        "tread_depth_mm": 1e-3, "load_N": 0.5}, log=lambda *_: None)
+def test_export_and_tracked_predictions_resume_like_one_pass(drive_life, tmp_path, capsys):
+    out, summary = drive_life["export"], drive_life["export_summary"]
     assert (out / "tracker.json").is_file() and summary["tracker"]["sample"].endswith("heldout_life_sample.npz")
     with np.load(out / "heldout_life_sample.npz") as z:
         arrays = {k: z[k] for k in z.files}
@@ -102,12 +77,12 @@ def test_export_and_tracked_predictions_resume_like_one_pass(evaluated, tmp_path
     for name, sel in parts.items():
         np.savez(tmp_path / f"{name}.npz", **{k: v[sel] for k, v in arrays.items()})
 
-    def predict(name, *extra):
-        done = subprocess.run([sys.executable, "scripts/predict.py", f"model={out / 'drive.onnx'}",
-                               f"tracker={out / 'tracker.json'}", f"input={tmp_path / f'{name}.npz'}",
-                               f"output={tmp_path / f'{name}.csv'}", *extra],
-                              cwd=ROOT, capture_output=True, text=True, timeout=240)
-        assert done.returncode == 0, done.stderr
+    app = predict_app()  # scripts/predict.py's task, in this process
+
+    def predict(name, **state):
+        code, _, err = predict_in_process(app, capsys, model=out / "drive.onnx", tracker=out / "tracker.json",
+                                          input=tmp_path / f"{name}.npz", output=tmp_path / f"{name}.csv", **state)
+        assert code == 0, err
         return pd.read_csv(tmp_path / f"{name}.csv")
 
     whole = predict("all")
@@ -115,12 +90,10 @@ def test_export_and_tracked_predictions_resume_like_one_pass(evaluated, tmp_path
                                        "tread_depth_hi_mm", "wear_rate_mm_per_1000km"]
     assert {"odometer_at_wear_5mm_km", "odometer_at_wear_5mm_lo_km", "odometer_at_wear_5mm_hi_km"} <= set(whole.columns)
     assert len(whole) == len(np.unique(arrays["drive_id"])) and (whole["wear_rate_mm_per_1000km"] >= 0).all()
-    predict("a", f"state_out={tmp_path / 'state.json'}")
-    later = predict("b", f"state_in={tmp_path / 'state.json'}")
+    predict("a", state_out=tmp_path / "state.json")
+    later = predict("b", state_in=tmp_path / "state.json")
     pd.testing.assert_frame_equal(later, whole[whole["drive_id"].isin(later["drive_id"])].reset_index(drop=True))
-    refused = subprocess.run([sys.executable, "scripts/predict.py", f"model={out / 'drive.onnx'}",
-                              f"tracker={out / 'tracker.json'}", f"input={tmp_path / 'b.npz'}",
-                              f"output={tmp_path / 'c.csv'}", f"state_in={tmp_path / 'state.json'}",
-                              f"state_out={tmp_path / 'state.json'}"],
-                             cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert refused.returncode == 2 and "never overwritten" in refused.stderr and not (tmp_path / "c.csv").exists()
+    code, _, err = predict_in_process(app, capsys, model=out / "drive.onnx", tracker=out / "tracker.json",
+                                      input=tmp_path / "b.npz", output=tmp_path / "c.csv",
+                                      state_in=tmp_path / "state.json", state_out=tmp_path / "state.json")
+    assert code == 2 and "never overwritten" in err and not (tmp_path / "c.csv").exists()
