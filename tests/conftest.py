@@ -1,4 +1,5 @@
-"""Shared fixtures. ``tiny_dataset``: a real generated dataset (96 traces, 3 shards, 256 angles);
+"""Shared fixtures. ``_mlflow_template`` (autouse): new MLflow sqlite stores without the schema
+migrations; ``tiny_dataset``: a real generated dataset (96 traces, 3 shards, 256 angles);
 ``tiny_drive_dataset``: a real drive dataset (4 drives of 60 s on 2 tyres, 2 shards, 256 angles)."""
 
 import os
@@ -13,7 +14,14 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import pytest  # noqa: E402
 
 from learn.data import make_tiny_dataset, make_tiny_drive_dataset, open_dataset  # noqa: E402
+from tests.helpers import mlflow_store  # noqa: E402
 from tests.helpers.shared import shared_dir  # noqa: E402
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _mlflow_template(tmp_path_factory):
+    """New MLflow sqlite stores start as copies of one migrated store (tests/helpers/mlflow_store.py)."""
+    mlflow_store.install(mlflow_store.prepare(tmp_path_factory))
 
 
 @pytest.fixture(scope="session")

@@ -16,6 +16,7 @@ from learn.dataset.sampling import physics_inputs
 from learn.dataset.storage import verify_dataset
 from learn.io import sha256_file
 from physics import PAPER_205_55R16, simulate_batch
+from tests.helpers.mlflow_store import seed_store
 
 ROOT = Path(__file__).resolve().parents[2]
 # 6 drives of 30 s on 3 tyres, 2 revolutions per second, 3 shards; short road sections.
@@ -47,6 +48,7 @@ def test_entry_point_same_bytes_for_two_workers_and_mlflow_lineage(made, tmp_pat
     import mlflow
 
     out, db = tmp_path / "d", tmp_path / "mlflow.db"
+    seed_store(db)  # a new store, without the schema migrations (tests/helpers/mlflow_store.py)
     proc = subprocess.run(
         [sys.executable, str(ROOT / "scripts/generate.py"), "--config-name", "generate_drives",
          f"out_dir={out}", "n_drives=6", "seed=5", "workers=2", *TINY[2:-1], "mlflow.enabled=true",

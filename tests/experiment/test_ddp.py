@@ -22,6 +22,7 @@ from learn.experiment.datamodule import WearDataModule
 from learn.experiment.splits import WearLevelSplit
 from tests.helpers import ROOT
 from tests.helpers.ddp import rank_shards
+from tests.helpers.mlflow_store import seed_store
 from tests.helpers.training import TINY_CNN, _cfg, _train
 
 #: One worker runs this module: its fixture is set up once (pyproject: --dist loadgroup).
@@ -51,6 +52,7 @@ def ddp_run(tiny, tmp_path_factory):
            f"+callbacks.record.out_dir={run_dir / 'traces'}"]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     env.pop("MLFLOW_TRACKING_URI", None)
+    seed_store(root / "mlflow.db")
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-4000:]
     ranks = [dict(np.load(run_dir / "traces" / f"rank{r}.npz")) for r in (0, 1)]

@@ -108,7 +108,10 @@ JOB_ID = "test-job-1"
 def build_export(root: Path) -> None:
     """Build the runs under ``root`` and export them with the real scripts/export.py (a sqlite
     registry in ``root``); the script's exit status and output go to ``root/export_result.json``."""
+    from tests.helpers.mlflow_store import seed_store
+
     runs = build_runs(root)
+    seed_store(root / "mlflow.db")
     res = run_script("export.py", f"run_dir={runs['latest']}", f"out_dir={root / 'latest' / 'export'}",
                      f"registry.tracking_uri=sqlite:///{root}/mlflow.db", "n_parity=64", "quantize=true",
                      cwd=root, env={"TREADWEAR_JOB_ID": JOB_ID})  # cwd: MLflow's ./mlruns artifacts land in root
