@@ -95,15 +95,29 @@ def test_loader_workers_and_determinism(tiny):
     torch.testing.assert_close(a, b)  # workers re-open the memmap; same seeded order
 
 
-def test_cnn_deterministic(tiny, tmp_path):
-    a = _train("cnn", tiny, tmp_path / "a", ["logger=none"])
+#: The tests that share the trained runs below run on one xdist worker (pyproject: --dist loadgroup).
+shared_runs = pytest.mark.xdist_group("train-shared-runs")
+
+
+@pytest.fixture(scope="module")
+def runs(tiny, tmp_path_factory):
+    """A CNN and a ridge run (``logger=none``), read but never changed by the tests that use them."""
+    tmp = tmp_path_factory.mktemp("runs")
+    return {m: _train(m, tiny, tmp / m, ["logger=none"]) for m in ("cnn", "ridge")}
+
+
+@shared_runs
+def test_cnn_deterministic(runs, tiny, tmp_path):
+    a = runs["cnn"]
     b = _train("cnn", tiny, tmp_path / "b", ["logger=none"])
+    assert a["run_dir"] != b["run_dir"]
     assert a["metrics"]["interpolation"]["tread_depth_rmse_mm"] == \
         b["metrics"]["interpolation"]["tread_depth_rmse_mm"]
 
 
-def test_evaluate_writes_report_schema(tiny, tmp_path):
-    dirs = [_train(m, tiny, tmp_path, ["logger=none"])["run_dir"] for m in ("cnn", "ridge")]
+@shared_runs
+def test_evaluate_writes_report_schema(runs, tiny, tmp_path):
+    dirs = [runs[m]["run_dir"] for m in ("cnn", "ridge")]
     latest = tmp_path / "latest"
     cfg = _cfg("evaluate", tiny, tmp_path, [f"run_dirs=[{','.join(dirs)}]", f"latest_dir={latest}"],
                run_name="evaluate")
@@ -128,7 +142,8 @@ def test_evaluate_writes_report_schema(tiny, tmp_path):
     runs = json.loads((latest / "runs.json").read_text())
     assert Path(runs["models"]["cnn"]).name == "cnn.pt"
     md = (latest / "report.md").read_text()
-    assert "report" in md.lower()
+    # a titled report (the old check, "report" in the text, only held through the tmp_path name)
+    assert md.startswith("# ") and "held-out wear levels" in md.splitlines()[0]
     # report.md embeds every figure it names, next to it (relative links), also on the evaluate run
     links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", md)
     assert {f"figures/{m}_{f}" for m in ("cnn", "ridge") for f in
@@ -143,8 +158,9 @@ def test_evaluate_writes_report_schema(tiny, tmp_path):
     assert {f.path for f in client.list_artifacts(run.info.run_id, "figures")} == set(links)
 
 
-def test_evaluate_refuses_other_heldout(tiny, tmp_path):
-    d = _train("ridge", tiny, tmp_path, ["logger=none"])["run_dir"]
+@shared_runs
+def test_evaluate_refuses_other_heldout(runs, tiny, tmp_path):
+    d = runs["ridge"]["run_dir"]
     cfg = _cfg("evaluate", tiny, tmp_path, [f"run_dirs=[{d}]", "split.heldout.interpolation=[2.0]",
                                              "logger=none"], run_name="evaluate")
     with open_dict(cfg):
