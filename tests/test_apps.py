@@ -5,6 +5,7 @@ status 2; a command whose extra is missing says in one line which extra to insta
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 import subprocess
 import sys
@@ -12,6 +13,7 @@ from types import SimpleNamespace
 
 import pytest
 from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 import learn.apps.evaluate  # noqa: F401  (registers the schemas that compose() needs)
@@ -47,13 +49,34 @@ def _in_process(script, *args, capsys, monkeypatch, cwd=None):
         monkeypatch.chdir(cwd)
     GlobalHydra.instance().clear()
     capsys.readouterr()
+    # Hydra configures logging (handlers on the captured stderr) and sets its HydraConfig: undone after
+    saved, hydra_cfg = _logging_state(), HydraConfig.instance().cfg
     try:
         module.main()
         code = 0
     except SystemExit as exc:
         code = exc.code
+    finally:
+        _restore_logging(saved)
+        HydraConfig.instance().cfg = hydra_cfg
+        GlobalHydra.instance().clear()
     out = capsys.readouterr()
     return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
+
+
+def _logging_state():
+    loggers = [logging.root, *(lg for lg in logging.Logger.manager.loggerDict.values()
+                               if isinstance(lg, logging.Logger))]
+    return [(lg, lg.handlers[:], lg.level, lg.disabled, lg.propagate) for lg in loggers]
+
+
+def _restore_logging(saved):
+    known = {id(lg) for lg, *_ in saved}
+    for lg, handlers, level, disabled, propagate in saved:
+        lg.handlers[:], lg.level, lg.disabled, lg.propagate = handlers, level, disabled, propagate
+    for lg in logging.Logger.manager.loggerDict.values():  # loggers the app made: no handlers left
+        if isinstance(lg, logging.Logger) and id(lg) not in known:
+            lg.handlers.clear()
 
 
 @pytest.mark.parametrize("script", sorted(APPS))

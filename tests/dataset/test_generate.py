@@ -58,13 +58,11 @@ def test_other_seed_gives_other_data(reference, tmp_path):
     assert not np.array_equal(a, b)
 
 
-def test_killed_run_then_rerun_equals_uninterrupted(tmp_path):
-    kill = [*SMALL, "n_traces=2560"]  # 40 shards: a wide window to kill the run mid-way
-    reference = tmp_path / "ref"
-    run(compose_config([f"out_dir={reference}", "workers=1", *kill]))
+def test_killed_run_then_rerun_equals_uninterrupted(reference, tmp_path):
+    """SMALL's 12 shards, the run killed once 2 are recorded (a wide window: 10 more to make)."""
     out = tmp_path / "d"
     proc = subprocess.Popen(
-        [sys.executable, SCRIPT, f"out_dir={out}", "workers=1", *kill,
+        [sys.executable, SCRIPT, f"out_dir={out}", "workers=1", *SMALL,
          f"hydra.run.dir={tmp_path / 'h'}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
@@ -77,12 +75,12 @@ def test_killed_run_then_rerun_equals_uninterrupted(tmp_path):
     finally:
         proc.wait(timeout=30)
     done = len(list(out.glob("shard-*.json")))
-    assert 2 <= done < 40 and not (out / "manifest.json").exists()
-    summary = run(compose_config([f"out_dir={out}", "workers=2", *kill]))
-    assert summary["generated"] == 2560 - 64 * done  # complete shards were skipped
+    assert 2 <= done < 12 and not (out / "manifest.json").exists()
+    summary = run(compose_config([f"out_dir={out}", "workers=2", *SMALL]))
+    assert summary["generated"] == 720 - 64 * done  # complete shards were skipped (all full: 0..10)
     assert data_files(out) == data_files(reference)
     assert not list(out.glob(".*.tmp")), "temporary files of the killed run are cleaned up"
-    assert run(compose_config([f"out_dir={out}", "workers=1", *kill]))["generated"] == 0
+    assert run(compose_config([f"out_dir={out}", "workers=1", *SMALL]))["generated"] == 0
 
 
 def test_crash_between_renames_is_redone(reference, tmp_path):

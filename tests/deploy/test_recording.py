@@ -8,7 +8,7 @@ import pytest
 from learn.dataset.generate import compose_drives_config, run
 from learn.dataset.reader import open_streams
 from learn.deploy.drive_runtime import DRIVE_COLUMNS
-from tests.helpers.runs import N_ANGLES, run_script
+from tests.helpers.runs import N_ANGLES, predict_app, predict_in_process, run_script
 
 
 @pytest.fixture(scope="module")
@@ -52,15 +52,21 @@ def test_a_stream_dataset_gives_one_row_per_drive(streams, drive_onnx, tmp_path)
     assert np.allclose(frame.set_index("drive_id")["true_tread_depth_mm"], truth)
 
 
-def test_an_npz_recording_gives_one_row_and_the_trace_model_one_per_revolution(streams, drive_onnx, exp, tmp_path):
+@pytest.fixture(scope="module")
+def app():
+    return predict_app()  # scripts/predict.py's task, in this process (the stream case above runs the script)
+
+
+def test_an_npz_recording_gives_one_row_and_the_trace_model_one_per_revolution(streams, drive_onnx, exp, tmp_path,
+                                                                              app, capsys):
     rec = _recording(streams, tmp_path / "r.npz", speed_kmh=np.full(len(open_streams(streams).drive(1).signal), 50.0))
     out = tmp_path / "p.csv"
-    done = run_script("predict.py", f"model={drive_onnx}", f"input={rec}", f"output={out}")
-    assert done.returncode == 0, done.stderr
+    code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=out)
+    assert code == 0, err
     frame = pd.read_csv(out)
     assert len(frame) == 1 and frame["drive_id"].iloc[0] == 1 and frame["n_revolutions_used"].iloc[0] > 50
-    done = run_script("predict.py", f"model={exp['out'] / 'cnn.onnx'}", f"input={rec}", f"output={out}")
-    assert done.returncode == 0, done.stderr
+    code, _, err = predict_in_process(app, capsys, model=exp["out"] / "cnn.onnx", input=rec, output=out)
+    assert code == 0, err
     per = pd.read_csv(out)
     assert len(per) == frame["n_revolutions_found"].iloc[0]
     used = per[per["used"]]
@@ -74,7 +80,8 @@ def test_an_npz_recording_gives_one_row_and_the_trace_model_one_per_revolution(s
     ({"signal_scale": 1e6}, "looks like microstrain"),
     ({"signal_scale": 0.0}, "no contact passage"),
     ({"pressure_kPa": 2.3}, "pressure_kPa = 2.3 must lie in")])
-def test_bad_recordings_are_refused_with_one_line_and_exit_2(streams, drive_onnx, tmp_path, change, message):
+def test_bad_recordings_are_refused_with_one_line_and_exit_2(streams, drive_onnx, tmp_path, change, message, app,
+                                                             capsys):
     scale = change.pop("signal_scale", None)
     if scale is not None:
         s = open_streams(streams).drive(1)
@@ -82,8 +89,8 @@ def test_bad_recordings_are_refused_with_one_line_and_exit_2(streams, drive_onnx
         change["signal"] = np.asarray(s.signal) * scale + noise
     rec = _recording(streams, tmp_path / "bad.npz", **change)
     out = tmp_path / "p.csv"
-    done = run_script("predict.py", f"model={drive_onnx}", f"input={rec}", f"output={out}")
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], done.stderr
+    code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=out)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
     assert not out.exists()
