@@ -4,16 +4,11 @@ status 2; a command whose extra is missing says in one line which extra to insta
 
 from __future__ import annotations
 
-import importlib.util
-import logging
 import os
 import subprocess
 import sys
-from types import SimpleNamespace
 
 import pytest
-from hydra.core.global_hydra import GlobalHydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 import learn.apps.evaluate  # noqa: F401  (registers the schemas that compose() needs)
@@ -22,6 +17,7 @@ import learn.apps.generate  # noqa: F401
 from learn.cli import composition_message
 from learn.config import compose
 from tests.helpers import ROOT
+from tests.helpers.apps import in_process
 
 #: script -> (command name, a key its --help shows with the composed value)
 APPS = {"generate.py": ("treadwear-generate", "n_traces"), "train.py": ("treadwear-train", "trainer.max_epochs"),
@@ -36,53 +32,10 @@ def _run(*args, code=None, cwd=ROOT):
                           env={**env, "PYTHONPATH": str(ROOT)})
 
 
-def _in_process(script, *args, capsys, monkeypatch, cwd=None):
-    """scripts/<script>'s ``main()`` with the command line ``script *args``, in this process (Hydra
-    parses ``sys.argv``, as when the script runs; no interpreter start): the result's fields those
-    of a finished process."""
-    spec = importlib.util.spec_from_file_location(f"script_{script[:-3]}", ROOT / "scripts" / script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    monkeypatch.setattr(sys, "argv", [str(ROOT / "scripts" / script), *args])
-    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    if cwd is not None:
-        monkeypatch.chdir(cwd)
-    GlobalHydra.instance().clear()
-    capsys.readouterr()
-    # Hydra configures logging (handlers on the captured stderr) and sets its HydraConfig: undone after
-    saved, hydra_cfg = _logging_state(), HydraConfig.instance().cfg
-    try:
-        module.main()
-        code = 0
-    except SystemExit as exc:
-        code = exc.code
-    finally:
-        _restore_logging(saved)
-        HydraConfig.instance().cfg = hydra_cfg
-        GlobalHydra.instance().clear()
-    out = capsys.readouterr()
-    return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
-
-
-def _logging_state():
-    loggers = [logging.root, *(lg for lg in logging.Logger.manager.loggerDict.values()
-                               if isinstance(lg, logging.Logger))]
-    return [(lg, lg.handlers[:], lg.level, lg.disabled, lg.propagate) for lg in loggers]
-
-
-def _restore_logging(saved):
-    known = {id(lg) for lg, *_ in saved}
-    for lg, handlers, level, disabled, propagate in saved:
-        lg.handlers[:], lg.level, lg.disabled, lg.propagate = handlers, level, disabled, propagate
-    for lg in logging.Logger.manager.loggerDict.values():  # loggers the app made: no handlers left
-        if isinstance(lg, logging.Logger) and id(lg) not in known:
-            lg.handlers.clear()
-
-
 @pytest.mark.parametrize("script", sorted(APPS))
 def test_help_says_what_the_app_does(script, capsys, monkeypatch):
     command, key = APPS[script]
-    res = _in_process(script, "--help", capsys=capsys, monkeypatch=monkeypatch)
+    res = in_process(script, "--help", capsys=capsys, monkeypatch=monkeypatch)
     assert res.returncode == 0, res.stderr
     out = res.stdout
     assert out.startswith(f"{command}: ") and "is powered by Hydra" not in out
@@ -93,11 +46,11 @@ def test_help_says_what_the_app_does(script, capsys, monkeypatch):
 
 
 def test_help_follows_the_overrides_and_generate_lists_no_training_groups(capsys, monkeypatch):
-    out = _in_process("generate.py", "n_traces=4096", "--help", capsys=capsys, monkeypatch=monkeypatch).stdout
+    out = in_process("generate.py", "n_traces=4096", "--help", capsys=capsys, monkeypatch=monkeypatch).stdout
     assert "n_traces=4096" in out
     for training in ("trainer", "callbacks", "model=", "logger", "split", "experiment"):
         assert training not in out, training
-    drives = _in_process("generate.py", "--config-name", "generate_drives", "--help", capsys=capsys,
+    drives = in_process("generate.py", "--config-name", "generate_drives", "--help", capsys=capsys,
                          monkeypatch=monkeypatch)
     assert drives.returncode == 0 and "n_drives=100" in drives.stdout and "drive.duration_s=600.0" in drives.stdout
 
@@ -109,7 +62,7 @@ def test_help_follows_the_overrides_and_generate_lists_no_training_groups(capsys
     ("reproduce_paper.py", "slip_ratio=[1", "no viable alternative at input '[1'"),
 ])
 def test_a_composition_error_is_one_line_and_exit_2(script, override, says, tmp_path, capsys, monkeypatch):
-    res = _in_process(script, override, cwd=tmp_path, capsys=capsys, monkeypatch=monkeypatch)
+    res = in_process(script, override, cwd=tmp_path, capsys=capsys, monkeypatch=monkeypatch)
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in res.stderr, res.stderr

@@ -4,8 +4,6 @@ traceback; a bug keeps its traceback (issue 11, cases 4 and 10)."""
 from __future__ import annotations
 
 import errno
-import subprocess
-import sys
 from dataclasses import dataclass
 
 import pytest
@@ -15,7 +13,7 @@ from omegaconf.errors import ValidationError
 
 from learn.cli import error_message, one_line_errors
 from learn.config import ConfigError
-from tests.helpers import ROOT
+from tests.helpers.apps import in_process
 
 
 def test_error_message_of_each_kind():
@@ -57,14 +55,11 @@ def test_one_line_errors_exit_2_and_keeps_bugs(capsys):
         buggy()
 
 
-def _script(name, *args, cwd=ROOT):
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / name), *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
-
-
-def test_a_config_error_of_generate_is_one_line(tmp_path):
-    """A ConfigError printed a traceback (exit 1): now one line, exit 2, nothing created."""
-    res = _script("generate.py", f"out_dir={tmp_path / 'd'}", "n_traces=0", f"hydra.run.dir={tmp_path / 'h'}")
+def test_a_config_error_of_generate_is_one_line(tmp_path, capsys, monkeypatch):
+    """A ConfigError printed a traceback (exit 1): now one line, exit 2, nothing created
+    (scripts/generate.py's main() in this process, as its command line runs it)."""
+    res = in_process("generate.py", f"out_dir={tmp_path / 'd'}", "n_traces=0", f"hydra.run.dir={tmp_path / 'h'}",
+                     capsys=capsys, monkeypatch=monkeypatch)
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip() == "error: n_traces must be [1, 1073741824], got 0"
     assert not (tmp_path / "d").exists()

@@ -1,16 +1,11 @@
 """Bad configurations fail before any work, with a message naming the key."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from learn.config import ConfigError
 from learn.dataset.generate import compose_config, run
 from learn.dataset.job import build_job
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers.apps import in_process
 
 
 @pytest.mark.parametrize(
@@ -78,12 +73,9 @@ def test_other_plan_in_out_dir_is_refused(tmp_path):
         run(compose_config([*base, "sampling.load_N.max=6000"]))
 
 
-def test_cli_exits_nonzero_naming_the_key(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts/generate.py"), f"out_dir={tmp_path / 'd'}",
-         "sensor.noise_ue_rms=-2", f"hydra.run.dir={tmp_path / 'h'}"],
-        capture_output=True, text=True, timeout=120,
-    )
+def test_cli_exits_nonzero_naming_the_key(tmp_path, capsys, monkeypatch):
+    proc = in_process("generate.py", f"out_dir={tmp_path / 'd'}", "sensor.noise_ue_rms=-2",
+                      f"hydra.run.dir={tmp_path / 'h'}", capsys=capsys, monkeypatch=monkeypatch)
     assert proc.returncode != 0
     assert "sensor.noise_ue_rms" in proc.stderr + proc.stdout
     assert not (tmp_path / "d").exists()

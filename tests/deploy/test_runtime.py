@@ -10,6 +10,8 @@ import onnxruntime as ort
 import pandas as pd
 import pytest
 
+from tests.helpers import ROOT
+from tests.helpers.apps import in_process
 from tests.helpers.runs import N_ANGLES, predict_app, predict_in_process, run_script
 
 
@@ -153,10 +155,12 @@ def test_refuses_bad_input(exp, sample, tmp_path, case, app, capsys):
     (["model={cnn}", "input={sample}", "output={tmp}/y.txt"], "must end in .csv"),
     (["model={cnn}", "input={tmp}/x.h5", "output={tmp}/y.csv"], "expected a file ending in"),
 ])
-def test_refuses_bad_paths(exp, tmp_path, args, needle):
+def test_refuses_bad_paths(exp, tmp_path, args, needle, capsys, monkeypatch):
+    """The command line's refusals (scripts/predict.py's main() in this process, from the repository root)."""
     fmt = {"cnn": exp["out"] / "cnn.onnx", "sample": exp["out"] / "heldout_sample.npz",
            "tmp": tmp_path}
-    res = run_script("predict.py", *(a.format(**fmt) for a in args))
+    res = in_process("predict.py", *(a.format(**fmt) for a in args), capsys=capsys, monkeypatch=monkeypatch,
+                     cwd=ROOT)
     assert res.returncode == 2, res.stderr
     assert "error:" in res.stderr and needle in res.stderr, res.stderr
 

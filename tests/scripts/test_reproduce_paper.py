@@ -10,6 +10,7 @@ import pytest
 
 from physics import TireParameters, simulate_batch
 from physics.studies import PAPER_TRENDS, case_trends, trace_peaks, trend_direction
+from tests.helpers.apps import in_process
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE_KEYS = {"load_N", "pressure_kPa", "speed_kmh", "wear_mm", "slip_ratio", "tensile_peak_ue",
@@ -69,8 +70,9 @@ def test_reproduce_paper_selects_the_paper_exact_tyre(tmp_path):
     assert summary["trends"]["fig11"]["tensile"]["holds_at_slip_ratio"] == []
 
 
-def test_reproduce_paper_rejects_bad_tyre_override(tmp_path):
-    r = run_script(tmp_path, "tire.zeta=-1", cwd=tmp_path)
+def test_reproduce_paper_rejects_bad_tyre_override(tmp_path, capsys, monkeypatch):
+    r = in_process("reproduce_paper.py", f"out_dir={tmp_path}", "tire.zeta=-1", capsys=capsys,
+                   monkeypatch=monkeypatch, cwd=tmp_path)
     assert r.returncode != 0 and "tire.zeta" in r.stderr
     assert not (tmp_path / "summary.json").exists()
 
