@@ -13,6 +13,10 @@ import torch
 from learn.io import package_version
 from tests.helpers.runs import FAKE_METRICS, HELDOUT, N_ANGLES, run_script
 
+#: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
+#: other worker runs other tests instead of waiting for it (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("export")
+
 #: Parity tolerances of the exported CNN against eager PyTorch (float32 on the same CPU).
 TOL_MM, TOL_N = 1e-3, 0.5
 

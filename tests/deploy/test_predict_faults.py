@@ -198,6 +198,10 @@ def test_batches_predict_exactly_what_one_batch_does(exp, sample, app, capsys, t
 MEASURE = """
 import json, sys, numpy as np
 from learn.deploy.runtime import load_model, predict_file
+
+#: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
+#: other worker runs other tests instead of waiting for it (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("export")
 hwm = lambda: int(next(l for l in open("/proc/self/status") if l.startswith("VmHWM")).split()[1])
 model = load_model(sys.argv[1])
 base = hwm()

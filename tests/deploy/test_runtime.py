@@ -14,6 +14,10 @@ from tests.helpers import ROOT
 from tests.helpers.apps import in_process
 from tests.helpers.runs import N_ANGLES, predict_app, predict_in_process, run_script
 
+#: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
+#: other worker runs other tests instead of waiting for it (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("export")
+
 
 @pytest.fixture(scope="module")
 def sample(exp):
