@@ -20,6 +20,10 @@ from tests.helpers import ROOT
 from tests.helpers.fs import mount_namespaces, run_on_tmpfs
 from tests.helpers.runs import predict_app, predict_in_process
 
+#: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
+#: other worker runs other tests instead of waiting for it (pyproject: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("export")
+
 
 @pytest.fixture(scope="module")
 def sample(exp):
@@ -199,9 +203,6 @@ MEASURE = """
 import json, sys, numpy as np
 from learn.deploy.runtime import load_model, predict_file
 
-#: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
-#: other worker runs other tests instead of waiting for it (pyproject: --dist loadgroup).
-pytestmark = pytest.mark.xdist_group("export")
 hwm = lambda: int(next(l for l in open("/proc/self/status") if l.startswith("VmHWM")).split()[1])
 model = load_model(sys.argv[1])
 base = hwm()
