@@ -17,6 +17,7 @@ import learn.apps.generate  # noqa: F401
 from learn.cli import composition_message
 from learn.config import compose
 from tests.helpers import ROOT
+from tests.helpers.apps import in_process
 
 #: script -> (command name, a key its --help shows with the composed value)
 APPS = {"generate.py": ("treadwear-generate", "n_traces"), "train.py": ("treadwear-train", "trainer.max_epochs"),
@@ -32,9 +33,9 @@ def _run(*args, code=None, cwd=ROOT):
 
 
 @pytest.mark.parametrize("script", sorted(APPS))
-def test_help_says_what_the_app_does(script):
+def test_help_says_what_the_app_does(script, capsys, monkeypatch):
     command, key = APPS[script]
-    res = _run(str(ROOT / "scripts" / script), "--help")
+    res = in_process(script, "--help", capsys=capsys, monkeypatch=monkeypatch)
     assert res.returncode == 0, res.stderr
     out = res.stdout
     assert out.startswith(f"{command}: ") and "is powered by Hydra" not in out
@@ -44,12 +45,13 @@ def test_help_says_what_the_app_does(script):
         assert f"{key}={OmegaConf.select(compose(script[:-3]), key)}" in out
 
 
-def test_help_follows_the_overrides_and_generate_lists_no_training_groups():
-    out = _run(str(ROOT / "scripts" / "generate.py"), "n_traces=4096", "--help").stdout
+def test_help_follows_the_overrides_and_generate_lists_no_training_groups(capsys, monkeypatch):
+    out = in_process("generate.py", "n_traces=4096", "--help", capsys=capsys, monkeypatch=monkeypatch).stdout
     assert "n_traces=4096" in out
     for training in ("trainer", "callbacks", "model=", "logger", "split", "experiment"):
         assert training not in out, training
-    drives = _run(str(ROOT / "scripts" / "generate.py"), "--config-name", "generate_drives", "--help")
+    drives = in_process("generate.py", "--config-name", "generate_drives", "--help", capsys=capsys,
+                         monkeypatch=monkeypatch)
     assert drives.returncode == 0 and "n_drives=100" in drives.stdout and "drive.duration_s=600.0" in drives.stdout
 
 
@@ -59,8 +61,8 @@ def test_help_follows_the_overrides_and_generate_lists_no_training_groups():
     ("export.py", "n_parity=abc", "could not be converted to Integer"),
     ("reproduce_paper.py", "slip_ratio=[1", "no viable alternative at input '[1'"),
 ])
-def test_a_composition_error_is_one_line_and_exit_2(script, override, says, tmp_path):
-    res = _run(str(ROOT / "scripts" / script), override, cwd=tmp_path)
+def test_a_composition_error_is_one_line_and_exit_2(script, override, says, tmp_path, capsys, monkeypatch):
+    res = in_process(script, override, cwd=tmp_path, capsys=capsys, monkeypatch=monkeypatch)
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in res.stderr, res.stderr
