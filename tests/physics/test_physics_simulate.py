@@ -56,7 +56,10 @@ def test_damping_makes_trace_asymmetric(contact):
         return np.sum(r.phi[near] * t) / np.sum(t), peaks(r.phi, r.strain)
 
     (c0, p0), (c1, p1), (c2, p2) = trace(0.0), trace(0.04), trace(0.08)
-    assert abs(c0) < 1e-9 and p0[1] == pytest.approx(p0[2], rel=1e-9)
+    # Symmetric to the shear fixed point's convergence (its tolerance is 1e-5 of the bristle
+    # deflection; the peaks agree to about 1e-9, the last digits vary with the CPU), five orders
+    # of magnitude below what zeta = 0.04 does to them (2e-2).
+    assert abs(c0) < 1e-9 and p0[1] == pytest.approx(p0[2], rel=1e-7)
     assert p2[1] < p1[1] < p0[1] and p2[2] > p1[2] > p0[2]  # |lead| grows, |trail| shrinks
     if contact == "prescribed":
         assert 0 < c1 < c2
