@@ -49,7 +49,7 @@ import numpy as np
 
 from ..config import ConfigError, check_keys, number
 from .passage import THRESHOLD_FRACTION, passage_angle, shift
-from .sensor_kernels import detrend, record, retrend
+from .sensor_kernels import add_ramp, record
 
 __all__ = ["SensorModel", "SENSOR_LABEL_UNITS", "TRIGGERS"]
 
@@ -228,8 +228,8 @@ class SensorModel:
             sl = slice(s, min(s + _BLOCK, n))
             angle[sl], _ = passage_angle(recorded[sl], THRESHOLD_FRACTION)
             y = work[:sl.stop - s]
-            detrend(recorded[sl], drift[sl], ramp, y)
-            retrend(shift(y, angle[sl]), drift[sl], ramp, out[sl])
+            add_ramp(recorded[sl], drift[sl], ramp, -1.0, y)
+            add_ramp(shift(y, angle[sl]), drift[sl], ramp, 1.0, out[sl])
         return out, angle
 
     def _on_grid(self, clean, gain, offset, drift, jitter, rng, band_limit):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["passage_rows", "record", "detrend", "retrend"]
+__all__ = ["passage_rows", "record", "add_ramp"]
 
 
 @njit(cache=True)
@@ -98,20 +98,11 @@ def record(x, drift, ramp, noise, scale, out):
 
 
 @njit(cache=True)
-def detrend(x, drift, ramp, out):
-    """``out = float64(x) - drift ramp`` (the drift taken out of each row before its shift)."""
+def add_ramp(x, drift, ramp, sign, out):
+    """``out = x + sign drift ramp``, rounded to ``out``'s dtype: with sign -1 into float64 the drift
+    taken out of each row before its shift, with +1 into float32 put back after it."""
     n, K = x.shape
     for i in range(n):
-        d = drift[i]
+        d = sign * drift[i]
         for j in range(K):
-            out[i, j] = np.float64(x[i, j]) - d * ramp[j]
-
-
-@njit(cache=True)
-def retrend(y, drift, ramp, out):
-    """``out = float32(y + drift ramp)`` (the drift put back after the shift)."""
-    n, K = y.shape
-    for i in range(n):
-        d = drift[i]
-        for j in range(K):
-            out[i, j] = np.float32(y[i, j] + d * ramp[j])
+            out[i, j] = np.float64(x[i, j]) + d * ramp[j]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from learn.dataset import passage
-from learn.dataset.sensor_kernels import detrend, record, retrend
+from learn.dataset.sensor_kernels import add_ramp, record
 
 
 def _revolutions(n=400, K=512, seed=0):
@@ -76,7 +76,7 @@ def test_the_sensor_passes_equal_their_numpy_arithmetic():
     record(x, drift, ramp, np.empty((0, K), np.float32), scale, out)
     np.testing.assert_array_equal(out, expect)
     y = np.empty((n, K))
-    detrend(expect, drift, ramp, y)
+    add_ramp(expect, drift, ramp, -1.0, y)
     np.testing.assert_array_equal(y, expect - np.outer(drift, ramp))
-    retrend(y, drift, ramp, out)
+    add_ramp(y, drift, ramp, 1.0, out)
     np.testing.assert_array_equal(out, (y + np.outer(drift, ramp)).astype(np.float32))
