@@ -136,6 +136,11 @@ def evaluate(cfg: DictConfig) -> dict:
     return report
 
 
+#: The columns of :func:`learn.experiment.metrics.prediction_frame`.
+_PREDICTION_COLUMNS = ("set", "trace_index", *CONTEXT_COLUMNS, "tread_depth_pred_mm", "load_pred_N",
+                       "tread_depth_std_mm", "load_std_N")
+
+
 def run_predictions(run_dir, labels: pd.DataFrame, sets: dict) -> pd.DataFrame | None:
     """The predictions a training run wrote for exactly these traces of this dataset, or None.
 
@@ -149,6 +154,8 @@ def run_predictions(run_dir, labels: pd.DataFrame, sets: dict) -> pd.DataFrame |
     if not path.exists():
         return None
     frame = pd.read_parquet(path)
+    if not set(_PREDICTION_COLUMNS) <= set(frame.columns):
+        return None
     expected = np.concatenate([np.asarray(ix, dtype=np.int64) for ix in sets.values()])
     names = np.repeat(list(sets), [len(ix) for ix in sets.values()])
     if (len(frame) != len(expected) or not np.array_equal(frame["trace_index"].to_numpy(), expected)

@@ -37,6 +37,10 @@ def test_saved_predictions_are_reused_only_for_the_same_traces_and_the_reloaded_
     other = labels.copy()
     other.loc[int(sets[first][0]), "load_N"] += 1.0
     assert run_predictions(run, other, sets) is None
+    older = tmp_path / "older_run"  # a file without the std columns (another layout): predicted again
+    older.mkdir()
+    saved.drop(columns=["tread_depth_std_mm", "load_std_N"]).to_parquet(older / "predictions.parquet")
+    assert run_predictions(older, labels, sets) is None
     # without the file the saved model is reloaded and predicts: the same figures as the training run
     import learn.experiment.evaluate as ev
 
