@@ -37,7 +37,7 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
 
     Returns a dict: ``key`` (the load grid), ``phi`` (G,), ``q_z``, ``tau``, ``sliding`` (B, G),
     ``C`` (B, N+1), ``a``, ``x_le``, ``x_te`` (the contact edges), ``deflection``, ``R0``, ``l``,
-    ``rolling_radius``, ``omega``, ``mu_s_used`` (B, 1), ``tread_compliance`` [m^2/N] (B, 1) (the
+    ``rolling_radius``, ``omega``, ``mu_s_used``, ``slip_ratio`` (B, 1), ``tread_compliance`` [m^2/N] (B, 1) (the
     tread's compression per line pressure) and ``overflow`` (B,): the conforming contact reached
     the grid's ends, to be solved again with ``window_scale`` times WINDOW_GROWTH.
     """
@@ -61,7 +61,8 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
         compliance = 1.0 / radial_stiffness(p, l_cur)
         out = {"q_z": sol["q_z"], "tau": sol["tau"], "sliding": sol["slide"], "C": sol["C"], "a": a,
                "deflection": sol["rho"], "rolling_radius": sol["rolling_radius"], "omega": sol["omega"],
-               "mu_s_used": sol["mu_s_used"], "overflow": sol["overflow"], "x_le": sol["x_le"], "x_te": sol["x_te"]}
+               "mu_s_used": sol["mu_s_used"], "overflow": sol["overflow"], "x_le": sol["x_le"], "x_te": sol["x_te"],
+               "slip_ratio": sol["slip_ratio"]}
     else:
         a = c["contact_half_length_m"] if "contact_half_length_m" in c else solve_contact_half_length(
             p, Fz, pressure, l_cur, R0, nm)
@@ -81,18 +82,18 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
             tau, sliding = brush_stress(x, a, q_z, slip, shear_stiffness(p, l_cur), p["mu_s"], p["mu_d"])
             q_w, q_v, q_beta = project_on_ring(phi, q_z, tau, l_cur)
             C = _generalised_forces(key, q_w, q_v, q_beta, p["R"], nm) / _dynamic_stiffness(p, pressure, omega, n)
-            R_e, mu_s_used = R0, p["mu_s"]
+            R_e, mu_s_used, kappa = R0, p["mu_s"], slip
         else:
             sol = solve_kinematic(p, c, key, phi, a, q_z, vertical_forces(q_z, key, nm), l_cur, R0, nm)
             C, tau, sliding, R_e, omega = sol["C"], sol["tau"], sol["slide"], sol["rolling_radius"], sol["omega"]
-            mu_s_used = sol["mu_s_used"]
+            mu_s_used, kappa = sol["mu_s_used"], sol["slip_ratio"]
         # Vertical deflection = ring centre deflection -W(0) + tread compression at the centre.
         compliance = l_cur / (p["b"] * p["E_tread"])
         deflection = np.real(np.sum(1j * n * C, axis=1, keepdims=True)) + q_z[:, half:half + 1] * compliance
         out = {"q_z": q_z, "tau": tau, "sliding": sliding, "C": C, "a": a, "deflection": deflection,
                "rolling_radius": R_e, "omega": omega, "mu_s_used": mu_s_used, "overflow": np.zeros(B, bool),
-               "x_le": a, "x_te": -a}
+               "x_le": a, "x_te": -a, "slip_ratio": kappa}
     column = {k: np.broadcast_to(np.asarray(out[k], dtype=float), (B, 1))
-              for k in ("a", "deflection", "rolling_radius", "omega", "mu_s_used", "x_le", "x_te")}
+              for k in ("a", "deflection", "rolling_radius", "omega", "mu_s_used", "x_le", "x_te", "slip_ratio")}
     return {**out, **column, "key": key, "phi": key[0] + h * np.arange(key[2]), "R0": R0, "l": l_cur,
             "tread_compliance": np.broadcast_to(compliance, (B, 1))}

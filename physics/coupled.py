@@ -4,9 +4,10 @@ The ring is linear, so its modal amplitudes are C = (F_vert + F_tau) / D with F_
 fixed vertical load and F_tau from the longitudinal stress tau (Eq. 50); the stress depends on
 the ring through the belt curvature (:mod:`physics.shear`). The two are solved by a fixed point
 over tau, first at free rolling (kappa = 0; each step also moves mu = 1 / R_e towards F_x = 0
-by one Newton step), then, with R_e fixed, at the trace's own slip ratio. The iteration stops
-when no contact point's stress changes by more than ``SHEAR_TOL`` times the mean line load
-F_z / (2a); it converges by a factor of about 10 or more per step, in 4-8 steps (a test).
+by one Newton step), then, with R_e fixed, at the trace's own slip ratio (for a demanded F_x, the
+same Newton steps of mu towards that F_x come first: :func:`physics.simulate.simulate_batch_at_force`).
+The iteration stops when no contact point's stress changes by more than ``SHEAR_TOL`` times the
+mean line load F_z / (2a); it converges by a factor of about 10 or more per step, in 4-8 steps (a test).
 
 Unit-free block kernels: (B, 1) columns and (B, G) grids, SI in and out, no loop over traces.
 """
@@ -50,7 +51,8 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
         Tyre parameters, scalars or (B, 1) columns.
     c : dict
         Operating-point columns (B, 1): ``load_N``, ``pressure_Pa``, ``speed_mps``,
-        ``slip_ratio`` (kappa relative to the free-rolling radius).
+        ``slip_ratio`` (kappa relative to the free-rolling radius; ignored where ``Fx_target_N``,
+        a demanded F_x [N], is given).
     key, phi : tuple, ndarray (G,)
         Uniform load grid (start, step, count) [rad] and its angles, leading edge first.
     a, l_cur, R0 : ndarray (B, 1)
@@ -66,8 +68,8 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     -------
     dict
         ``C`` modal amplitudes [m], ``tau`` [N/m] and ``slide`` weights on the grid,
-        ``rolling_radius`` R_e [m], ``omega`` [rad/s] (B, 1), ``iterations`` (free rolling,
-        slipping) of the fixed point.
+        ``rolling_radius`` R_e [m], ``omega`` [rad/s], ``slip_ratio`` [-] (B, 1), ``iterations``
+        (free rolling, slipping) of the fixed point.
     """
     R = p["R"]
     k_x = shear_stiffness(p, l_cur)  # k_x(l): the tread blocks in series with the carcass (Sec. 6.6)
@@ -112,7 +114,12 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     ctx = _Context(M32, W, W32, N1, x, key[1])
     e, it_free = solve_stage(lambda r, x_: ctx.free_rolling(r, x_), prob, np.zeros((B, G), np.float32),
                               "free rolling", mu_d)
-    mu = prob.mu
+    mu = prob.mu.copy()  # 1 / R_e (prob.mu is updated in place by finished rows)
+    it_force = 0
+    if "Fx_target_N" in c:  # the free-rolling map's Newton step of mu, towards F_x = k_x dx sum e
+        prob.e_target = c["Fx_target_N"] / (prob.k_x * R * key[1])
+        e, it_force = solve_stage(lambda r, x_: ctx.free_rolling(r, x_), prob, e, "demanded F_x", mu_d)
+        kappa = prob.mu / mu - 1.0
     prob.mu_slip = (1.0 + kappa) * mu
     omega = V * prob.mu_slip  # Omega = V (1 + kappa) / R_e
     D = D_of(omega)
@@ -124,7 +131,7 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     Fr, Fi = forces_from_transform(tau @ transform(key, nm), prob.lam, key[1], N1)
     C = (F_vert + Fr + 1j * Fi) / D
     return {"C": C, "tau": tau, "slide": prob.slide.astype(float), "rolling_radius": 1.0 / mu, "omega": omega,
-            "iterations": (it_free, it_slip), "mu_s_used": prob.mu_s_used}
+            "iterations": (it_free, it_force + it_slip), "mu_s_used": prob.mu_s_used, "slip_ratio": kappa}
 
 
 class _Context:

@@ -6,10 +6,12 @@ solves the ring under the current pressure and bristle stress, takes one Newton 
 contact, and advances the bristles along the new contact (leading edge, friction bounds) with
 the belt's tip path; at free rolling it also takes one Newton step of mu = 1 / R_e towards zero
 wheel torque. Stages: the vertical contact alone (Newton to CONTACT_TOL), free rolling, then the
-trace's slip ratio with R_e fixed; the paper's slip-only brush (``tread_shear="slip_only"``) has
-one stage at Omega = V / R0. A trace is done when the bristle deflection moves by less than
-SHEAR_TOL F_z / (2 a k_x), the contact's Winkler residual is below CONTACT_TOL F_z / (2a) and,
-at free rolling, the Newton step of mu is below MU_TOL.
+trace's slip ratio with R_e fixed (for a demanded F_x instead of a slip ratio, a stage of Newton
+steps of mu towards that F_x comes first, see :func:`physics.simulate.simulate_batch_at_force`);
+the paper's slip-only brush (``tread_shear="slip_only"``) has one stage at Omega = V / R0. A trace
+is done when the bristle deflection moves by less than SHEAR_TOL F_z / (2 a k_x), the contact's
+Winkler residual is below CONTACT_TOL F_z / (2a) and, at free rolling (or towards the demanded
+F_x), the Newton step of mu is below MU_TOL.
 
 Unit-free block kernels: (B, 1) columns and (B, G) grids, SI in and out, no loop over traces.
 """
@@ -34,7 +36,7 @@ from .fixedpoint import Rows, solve_stage
 from .ring import dynamic_stiffness_of_speed
 from .tread import radial_stiffness, shear_stiffness
 
-FREE_ROLLING, SLIPPING, SLIP_ONLY = 0, 1, 2  # the modes of physics.kernels.conforming_step
+FREE_ROLLING, SLIPPING, SLIP_ONLY, FORCE = 0, 1, 2, 4  # the modes of physics.kernels.conforming_step
 
 __all__ = ["solve_conforming"]
 
@@ -49,8 +51,9 @@ _GRID_REACH, _GRID_MARGIN = 1.15, 6
 #: per-trace work is proportional to the grid's length, and a trace's grid does not depend on the
 #: other traces of the call (only the start's window grid caps it).
 _HALF_LADDER = tuple(sorted({-(-int(np.ceil(16 * 1.25**k)) // 4) * 4 for k in range(24)}))
-#: The free-rolling stage stops at this many times the tolerances: it serves R_e (within 1e-9 of
-#: itself there) and the start of the slipping stage, which converges everything to the tolerances.
+#: The free-rolling stage (and that towards a demanded F_x) stops at this many times the tolerances:
+#: it serves R_e (within 1e-9 of itself there) and the start of the slipping stage, which converges
+#: everything to the tolerances.
 _FREE_LOOSE = 30.0
 
 
@@ -77,7 +80,8 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
     dict
         ``C`` modal amplitudes [m] (B, N+1), ``q_z`` line pressure and ``tau`` stress [N/m] and
         ``slide`` weights (B, G), ``rho`` hub drop, ``x_le``, ``x_te`` contact edges [m],
-        ``rolling_radius`` R_e and ``omega`` [rad/s], ``mu_s_used`` (B, 1), ``overflow`` (B,)
+        ``rolling_radius`` R_e and ``omega`` [rad/s], ``mu_s_used``, ``slip_ratio`` (the input's,
+        or the one solved for ``c["Fx_target_N"]``) (B, 1), ``overflow`` (B,)
         where the contact reached the grid's ends, ``iterations`` and ``key``, the grid of the
         arrays (the start's grid cut to the widest contact, see _GRID_REACH; the arrays of traces
         on narrower grids are zero beyond them, see _HALF_LADDER).
@@ -99,7 +103,7 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
     out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, G)), "tau": np.zeros((B, G)),
            "slide": np.zeros((B, G)), "overflow": ~ok, "iterations": (0, 0),
            "key": (-out_half * key[1], key[1], G)}
-    for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used"):
+    for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used", "slip_ratio"):
         out[k] = np.full((B, 1), np.nan)
     for half in np.unique(halves):  # a contact that reached the grid's ends is solved again (block.py)
         grp, half = rows[halves == half], int(half)
@@ -162,7 +166,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         tol=(SHEAR_TOL * Fz[:, 0] / (2 * a * k_x))[:, None], tol_q=CONTACT_TOL * Fz[:, 0] / (2 * a),
         mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0, first_step=np.ones(B, bool),
         slide=np.zeros(q.shape), mu_s_used=_vec(p["mu_s"], B), mu_d=mu_d, kappa=kappa, stored=_STORED,
-        rows=np.arange(B), shared=_SHARED,
+        rows=np.arange(B), shared=_SHARED, e_force=np.zeros(B),
     )
     prob.D_of = D_of
     prob.plain_fallback = False  # Anderson throughout: the contact's coupling can turn the plain map away
@@ -179,18 +183,27 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         e, it_free = solve_stage(maps.free_rolling, prob, e, "free rolling", mu_d)
         prob.tol, prob.tol_q = tol, tol_q
         R_e = 1.0 / prob.mu
-        prob.mu = (1.0 + kappa) * prob.mu  # mu = (1 + kappa) / R_e, fixed while slipping
+        it_force = 0
+        if "Fx_target_N" in c:  # mu (so kappa) by Newton steps towards F_x = k_x dx sum e, R_e kept
+            prob.e_force = c["Fx_target_N"][:, 0] / (k_x * grid.dx)
+            prob.tol, prob.tol_q = tol * _FREE_LOOSE, tol_q * _FREE_LOOSE  # the slipping stage polishes
+            e, it_force = solve_stage(maps.force, prob, e, "demanded F_x", mu_d)
+            prob.tol, prob.tol_q = tol, tol_q
+            kappa = prob.mu * R_e - 1.0
+        else:
+            prob.mu = (1.0 + kappa) * prob.mu  # mu = (1 + kappa) / R_e, fixed while slipping
         omega = V * prob.mu  # Omega = V (1 + kappa) / R_e
         prob.D = D_of(omega[:, None])
         prob.weights = None
         e, it_slip = solve_stage(maps.slipping, prob, e, "slipping", mu_d)  # at kappa = 0 too (the polish)
-        it = (it_free, it_slip)
+        it = (it_free, it_force + it_slip)
     q_z = final_pressure(grid, prob.q_w, Fz)
     tau = k_x[:, None] * e
     Fr, Fi = forces_from_transform(tau @ maps.T, prob.lam, key[1], N1)
     C = (grid.vertical_forces(q_z) + Fr + 1j * Fi) / (prob.D if kinematic else D0)
     col = {k: v[:, None] for k, v in (("rho", prob.rho), ("x_le", prob.x_le), ("x_te", prob.x_te),
-                                       ("rolling_radius", R_e), ("omega", omega), ("mu_s_used", prob.mu_s_used))}
+                                       ("rolling_radius", R_e), ("omega", omega), ("mu_s_used", prob.mu_s_used),
+                                       ("slip_ratio", kappa))}
     return {"C": C, "q_z": q_z, "tau": tau, "slide": prob.slide, "overflow": prob.overflow, "iterations": it,
             "key": key, **col}
 
@@ -222,21 +235,31 @@ class _Maps:
         res_q = np.empty(B)
         conforming_step(mode, W, Kp, np.ascontiguousarray(Cr), np.ascontiguousarray(Ci), r.q, r.rho,
                         r.q_w, r.Fz, r.R0, r.k_t, r.k_x, r.z_t, r.mu, r.first_step, r.mu_s_used, r.mu_d, r.kappa,
-                        r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left, g.t, g.inv_S, g.i4, g.w4,
-                        INNER_GAIN, r.tol_q,
-                        INNER_MAX, out, r.slide, r.x_le, r.x_te, r.overflow, res_q, step)
+                        r.e_force, r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left, g.t,
+                        g.inv_S, g.i4, g.w4, INNER_GAIN, r.tol_q, INNER_MAX, out, r.slide, r.x_le, r.x_te, r.overflow,
+                        res_q, step)
         ok = res_q <= r.tol_q
-        if mode == FREE_ROLLING:
+        if mode in (FREE_ROLLING, FORCE):
             ok &= np.abs(step) < MU_TOL * r.mu
         return out, ok
 
-    def free_rolling(self, r, e):
-        """One step at kappa = 0: ring, contact, bristles, one Newton step of mu towards zero torque."""
+    def _refresh(self, r):
+        """D(Omega = V mu) again once mu has moved by D_REFRESH of itself (mu is an unknown)."""
         if np.any(~(np.abs(r.mu - r.mu_D) <= D_REFRESH * r.mu)):
             r.D = r.D_of((r.V * r.mu)[:, None])
             r.mu_D = r.mu.copy()
             r.weights = None
+
+    def free_rolling(self, r, e):
+        """One step at kappa = 0: ring, contact, bristles, one Newton step of mu towards zero torque."""
+        self._refresh(r)
         return self._step(r, e, FREE_ROLLING)
+
+    def force(self, r, e):
+        """One step towards a demanded F_x: ring, contact, bristles, one Newton step of mu towards
+        k_x dx sum e = F_x (R_e fixed, so kappa = mu R_e - 1 moves with mu)."""
+        self._refresh(r)
+        return self._step(r, e, FORCE)
 
     def slipping(self, r, e):
         """One step at the trace's slip ratio, mu = (1 + kappa) / R_e fixed."""

@@ -18,9 +18,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["conforming_step", "modal_amplitudes", "FREE_ROLLING", "SLIPPING", "SLIP_ONLY", "VERTICAL", "stick_slip"]
+__all__ = ["conforming_step", "modal_amplitudes", "stick_slip", "FREE_ROLLING", "SLIPPING", "SLIP_ONLY", "VERTICAL",
+           "FORCE"]
 
-FREE_ROLLING, SLIPPING, SLIP_ONLY, VERTICAL = 0, 1, 2, 3
+FREE_ROLLING, SLIPPING, SLIP_ONLY, VERTICAL, FORCE = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
@@ -247,7 +248,7 @@ def _coarse_change(q_new, q, left, t, inv_S, z):
 
 
 @njit(cache=True)
-def _matvec(A, z, out):
+def _matvec(A, z, out):  # out = A z
     for I in range(A.shape[0]):
         s = 0.0
         for J in range(A.shape[1]):
@@ -256,16 +257,17 @@ def _matvec(A, z, out):
 
 
 @njit(cache=True)
-def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa,
+def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa, e_force,
                     rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
                     g, slide, x_le, x_te, overflow, res_q, step):
     """Everything between two ring solutions, for every trace (rows b) of a block.
 
     In: ``W``, ``Kp`` the ring's W and R^2 K at the grid (B, G) for the current pressure ``q`` and
     stress; ``Cr``, ``Ci`` its modal amplitudes (B, N+1). Updated in place: ``q``, ``rho``,
-    ``mu``, ``first``. Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
+    ``mu``, ``first``. ``e_force``: the sum of the bristle deflections that mode FORCE drives mu
+    towards (F_x / (k_x dx); unused otherwise). Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
     bristle deflection), ``slide``, ``x_le``, ``x_te``, ``overflow``, ``res_q`` (the contact's
-    exact residual) and ``step`` (mu's Newton step; 0 unless free rolling). ``mode`` VERTICAL does
+    exact residual) and ``step`` (mu's Newton step; 0 unless free rolling or FORCE). ``mode`` VERTICAL does
     the contact and its edges only. Trace b's preconditioner ``A``, ``A_K`` and factored Newton matrix
     ``LU``, ``piv``, ``sig`` (its contact points; sig[., 0] = -2: none yet) are row ``rows[b]`` of theirs.
     """
@@ -278,16 +280,8 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
     Az = np.empty(m)
     AzK = np.empty(m)
     z = np.empty(m)
-    Wc = np.empty(G)
-    q_new = np.empty(G)
-    q_tmp = np.empty(G)
-    qw_tmp = np.empty(G)
-    P = np.empty(G)
-    E = np.empty(G)
-    bs = np.empty(G)
-    bd = np.empty(G)
-    dedmu = np.empty(G)
-    dK = np.empty(G)
+    Wc, q_new, q_tmp, qw_tmp, P, E = np.empty(G), np.empty(G), np.empty(G), np.empty(G), np.empty(G), np.empty(G)
+    bs, bd, dedmu, dK = np.empty(G), np.empty(G), np.empty(G), np.empty(G)
     for b in range(B):
         rb = rows[b]
         Ab = A[rb]
@@ -384,10 +378,12 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
             if first[b] and sum_P > 0.0:
                 mu[b] = (sum_xi + target) / sum_P
             first[b] = False
+        elif mode == FORCE:  # a demanded F_x = k_x dx sum g: the same Newton step of mu, another target
+            target = e_force[b]
         for j in range(j0, j1 + 1):
             E[j] = mu[b] * P[j] - (xl - x[j])
         stick_slip(E, P, bs, bd, j0, j1, g[b], dedmu, slide[b])
-        if mode == FREE_ROLLING:
+        if mode == FREE_ROLLING or mode == FORCE:
             sg = 0.0
             sd = 0.0
             for j in range(j0, j1 + 1):

@@ -29,12 +29,12 @@ from .footprint import A_MAX_OVER_R0, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
 from .ring import _fourier_basis
 
-__all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate"]
+__all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate_batch_at_force", "simulate"]
 
 _BLOCK = 1024  # traces per internal block
 _THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
 _RESULT_FIELDS = ("contact_half_length_m", "deflection_m", "Fx_N", "sliding_fraction", "omega_rad_s",
-                  "rolling_radius_m", "static_friction_used")
+                  "rolling_radius_m", "static_friction_used", "slip_ratio")
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,9 @@ class SimulationResult:
         Static friction coefficient of the stick/slip solve [-]: mu_s, except for the rare
         operating points whose steady stick/slip state is bistable, where it is lowered towards
         mu_d until the ring-brush fixed point exists (docs/physics.md, Sec. 6.4).
+    slip_ratio : ndarray (n,) or float
+        Slip ratio kappa of the trace [-]: the input of :func:`simulate_batch`, the solved one of
+        :func:`simulate_batch_at_force`.
     """
 
     phi: np.ndarray
@@ -101,10 +104,12 @@ class SimulationResult:
     omega_rad_s: np.ndarray
     rolling_radius_m: np.ndarray
     static_friction_used: np.ndarray
+    slip_ratio: np.ndarray
 
 
-def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, overrides):
-    """Validate every input and return (B,1) columns; no work before this succeeds."""
+def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, overrides, Fx_N=None):
+    """Validate every input and return (B,1) columns (``Fx_target_N`` from ``Fx_N`` if given); no
+    work before this succeeds."""
     if not isinstance(params, TireParameters):
         raise ValueError("params must be a TireParameters instance")
     unknown = set(overrides) - set(PER_TRACE_FIELDS) - {"contact_half_length_m"}
@@ -123,6 +128,8 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
         "load_N": load_N, "pressure_Pa": pressure_Pa, "speed_mps": speed_mps,
         "slip_ratio": slip_ratio, "wear_m": wear_m, **overrides,
     }
+    if Fx_N is not None:
+        named["Fx_N"] = Fx_N
     arrays = {}
     for name, value in named.items():
         arr = np.asarray(value, dtype=float)
@@ -153,6 +160,9 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
     check_parameter_values(p)
     l_new = np.broadcast_to(np.asarray(p["l"], dtype=float), (B, 1))
     need("wear_m", (cols["wear_m"] >= 0) & (cols["wear_m"] < l_new), "[0, l) with l the new tread thickness")
+    if Fx_N is not None:  # below full sliding, F_x(kappa) has a root on its rising branch
+        need("Fx_N", np.abs(cols["Fx_N"]) < p["mu_d"] * cols["load_N"], "(-mu_d load_N, mu_d load_N) N")
+        cols["Fx_target_N"] = cols.pop("Fx_N")
     if "contact_half_length_m" in cols:
         if p["contact"] == "conforming":
             raise ValueError("contact_half_length_m prescribes the contact of contact='prescribed'; the "
@@ -217,12 +227,48 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     307.8
     """
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, per_trace)
+    _check_load_grid(load_grid)
+    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
+
+
+def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_mps, Fx_N, wear_m,
+                            n_angles: int = 1024, load_grid: int = 2048, **per_trace) -> SimulationResult:
+    """Liner strain traces at demanded longitudinal forces: the slip ratio is solved for.
+
+    The same model as :func:`simulate_batch` (arguments alike, ``Fx_N`` in place of
+    ``slip_ratio``), for the kinematic tread shear (``params.tread_shear="kinematic"``): after
+    free rolling (which fixes R_e), Newton steps of mu = (1 + kappa) / R_e towards the demanded
+    F_x = sum tau dx run inside the ring-brush fixed point, then the solve at the slip ratio found
+    polishes the trace. So the trace is :func:`simulate_batch`'s at ``result.slip_ratio`` (to the
+    fixed point's tolerance), and ``result.Fx_N`` is the demand to a small fraction of a newton.
+
+    A demand must lie on the rising branch of F_x(kappa): between the forces of full sliding,
+    +-mu_d F_z, is safe; beyond the peak of the curve there is no solution, and on its falling
+    branch the root found is not the rising one. Check ``result.Fx_N`` against the demand.
+
+    Raises
+    ------
+    ValueError
+        Naming the first invalid input (``Fx_N`` must be finite), before any computation.
+    """
+    if params.tread_shear != "kinematic":
+        raise ValueError("simulate_batch_at_force needs params.tread_shear='kinematic' (with the slip-only brush "
+                         "F_x(kappa) is explicit: invert it, or use simulate_batch)")
+    B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, 0.0, wear_m, n_angles, per_trace, Fx_N=Fx_N)
+    _check_load_grid(load_grid)
+    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
+
+
+def _check_load_grid(load_grid):
     if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
         raise ValueError(f"load_grid must be an integer >= 256, got {load_grid!r}")
+
+
+def _simulate_columns(nm, B, c, p, n_angles, load_grid):
+    """simulate_batch on validated columns: blocks of traces, then the strain at the output angles."""
     # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass.
     # The block's matrix products are small, so threaded BLAS costs more than it gains
     # (measured 3x slower on 2 busy cores); parallelise over processes instead.
-    nm = params.n_modes
     out = {k: np.empty(B) for k in _RESULT_FIELDS}
     spectra = np.empty((B, 2 * nm + 2))  # liner-strain Fourier coefficients, real then imaginary
 
@@ -283,7 +329,7 @@ def _simulate_block(p, c, nm, load_grid, window_scale=1.0):
         "Fx_N": np.sum(sol["tau"] * dx, axis=1),
         "sliding_fraction": np.sum(sol["sliding"] * dx, axis=1) / (2 * a),
         "omega_rad_s": sol["omega"][:, 0], "rolling_radius_m": sol["rolling_radius"][:, 0],
-        "static_friction_used": sol["mu_s_used"][:, 0],
+        "static_friction_used": sol["mu_s_used"][:, 0], "slip_ratio": sol["slip_ratio"][:, 0],
     }, sol["overflow"]
 
 
@@ -312,4 +358,5 @@ def simulate(params: TireParameters, condition: OperatingCondition | dict, **kwa
         omega_rad_s=float(r.omega_rad_s[0]),
         rolling_radius_m=float(r.rolling_radius_m[0]),
         static_friction_used=float(r.static_friction_used[0]),
+        slip_ratio=float(r.slip_ratio[0]),
     )

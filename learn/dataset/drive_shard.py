@@ -5,9 +5,10 @@ For the shard's drives (:meth:`DriveJob.shard_rows`), vectorised over all their 
 1. the tyre table (:meth:`DriveJob.tyre_table`: the tyre, its car and wheel) and the drives
    (:meth:`DrivePlan.draw`, :meth:`Fleet.drive_table`: cycle, style, pressure, payload);
 2. per revolution, the instrumented wheel's F_z and demanded F_x (the laden car, :class:`Vehicle`);
-3. the slip ratio for that F_x (:mod:`learn.dataset.slip`: one F_x(kappa) table per drive,
-   then Newton / bisection steps that simulate only the traces not yet within the tolerance;
-   each trace keeps the strain of its final slip ratio);
+3. the slip ratio for that F_x (:mod:`learn.dataset.slip`: the physics' force solve for
+   demands well inside the friction limit; for the others one F_x(kappa) table per drive, then
+   Newton / bisection steps that simulate only the traces not yet within the tolerance; each
+   trace keeps the strain of its final slip ratio);
 4. the sensor (:class:`SensorModel`) per drive, from ``SeedSequence(seed, (4, drive_id))``,
    with the tyre's gauge gain and offset; drift, jitter and noise per revolution.
 """
@@ -20,7 +21,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from physics import simulate_batch
+from physics import simulate_batch, simulate_batch_at_force
 
 from .drive_job import DriveJob
 from .drives import PRESSURE_STATES
@@ -28,7 +29,7 @@ from .fleet import CLASS_RANGES
 from .job import PHYSICS_LABELS
 from .sampling import REGIMES, STIFFNESS
 from .sensor import SENSOR_LABEL_UNITS
-from .slip import solve, tabulate
+from .slip import solve_demands, tabulate
 from .storage import ShardWriter
 from .stream import write_streams
 from .vehicle import DRIVEN_AXLES, WHEELS
@@ -70,17 +71,26 @@ def generate_drive_shard(job: DriveJob, index: int) -> dict:
     clean = np.empty((n, job.n_angles))
     extra = {k: np.empty(n) for k in PHYSICS_LABELS}
 
-    def evaluate(rows, kappa):
-        res = simulate_batch(job.tire, slip_ratio=kappa, n_angles=job.n_angles, load_grid=job.load_grid,
-                             **{k: v[rows] for k, v in inputs.items()})
+    def keep(rows, res):
         clean[rows] = res.strain
         for column, (attr, scale) in PHYSICS_LABELS.items():
             extra[column][rows] = getattr(res, attr) * scale
+
+    def evaluate(rows, kappa):
+        res = simulate_batch(job.tire, slip_ratio=kappa, n_angles=job.n_angles, load_grid=job.load_grid,
+                             **{k: v[rows] for k, v in inputs.items()})
+        keep(rows, res)
         return res.Fx_N
 
+    def evaluate_at_force(rows, Fx_N):
+        res = simulate_batch_at_force(job.tire, Fx_N=Fx_N, n_angles=job.n_angles, load_grid=job.load_grid,
+                                      **{k: v[rows] for k, v in inputs.items()})
+        keep(rows, res)
+        return res.slip_ratio, res.Fx_N
+
     with threadpool_limits(1):
-        slip = _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, demand, evaluate, inputs,
-                           cars)
+        slip = _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, demand, evaluate,
+                           evaluate_at_force if job.tire.tread_shear == "kinematic" else None, inputs, cars)
     labels = _labels(job, drives, revs, tyres, tyre, per_drive["labels"], load, demand, slip, inputs, extra, cars)
     sensor_cols = []
     with ShardWriter(job.out_dir, index, n, job.n_angles, job.plan_hash, job.store_clean) as w:
@@ -123,8 +133,19 @@ def _select(cars, rows):
                                         if isinstance(getattr(cars, f.name), np.ndarray)})
 
 
-def _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, demand, evaluate, inputs, cars):
-    """One F_x(kappa) table per drive (its tyre at its pressure), then :func:`solve`."""
+def _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, demand, evaluate, evaluate_at_force,
+                inputs, cars):
+    """:func:`solve_demands`, with one F_x(kappa) table per drive (its tyre at its pressure) where needed."""
+    if len(drv) == 0:
+        return {k: np.empty(0) for k in ("slip_ratio", "Fx_N", "saturated", "evaluations")}
+    return solve_demands(drv, load, mu_s, inputs["mu_d"], demand, evaluate, evaluate_at_force,
+                         lambda need: _tables(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, inputs, cars,
+                                              need),
+                         job.slip_tolerance_N, job.slip_max_iterations)
+
+
+def _tables(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, inputs, cars, need):
+    """The F_x(kappa) tables of drives ``need`` (sorted rows of ``drives``), in that order."""
     n_drv = len(drives["drive_id"])
     lo, hi, speed = np.empty(n_drv), np.empty(n_drv), np.empty(n_drv)
     static = np.broadcast_to(_select(cars, np.arange(n_drv)).instrumented(np.full(n_drv, 10.0),
@@ -133,13 +154,10 @@ def _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, dem
         m = drv == i
         lo[i], hi[i] = (load[m].min(), load[m].max()) if m.any() else (static[i], static[i])
         speed[i] = inputs["speed_mps"][m].mean() if m.any() else 10.0
-    t = tyre_of_drive
-    groups = {"pressure_Pa": drives["pressure_kPa"] * 1e3, "speed_mps": speed,
-              "wear_m": wear_mm * 1e-3, "mu_d": tyres["mu_d_over_mu_s"][t], **_tyre_inputs(tyres, t)}
-    table = tabulate(job.tire, groups, lo, hi, load_grid=job.load_grid)
-    if len(drv) == 0:
-        return {k: np.empty(0) for k in ("slip_ratio", "Fx_N", "saturated", "evaluations")}
-    return solve(table, drv, load, mu_s, demand, evaluate, job.slip_tolerance_N, job.slip_max_iterations)
+    t = tyre_of_drive[need]
+    groups = {"pressure_Pa": drives["pressure_kPa"][need] * 1e3, "speed_mps": speed[need],
+              "wear_m": wear_mm[need] * 1e-3, "mu_d": tyres["mu_d_over_mu_s"][t], **_tyre_inputs(tyres, t)}
+    return tabulate(job.tire, groups, lo[need], hi[need], load_grid=job.load_grid)
 
 
 def _labels(job, drives, revs, tyres, tyre, wear_labels, load, demand, slip, inputs, extra, cars) -> pd.DataFrame:

@@ -1,8 +1,13 @@
 """The slip ratio a tyre needs for a demanded longitudinal force: F_x(kappa) inverted, vectorised.
 
-Two stages, both through the public :func:`physics.simulate_batch` (nothing here assumes how
-the physics computes F_x, only that F_x(kappa) rises through the demanded value between its
-minimum and maximum):
+:func:`solve_demands` is the entry point. A demand well inside the friction limit (below
+:data:`FORCE_SHARE` of full sliding, mu_d F_z: almost every revolution of a drive) is solved by
+the physics itself, :func:`physics.simulate_batch_at_force` (Newton steps of the slip ratio
+inside the ring-brush fixed point: one simulation per trace). The others (hard braking or
+traction on a wet road), and any trace whose force solve misses the tolerance, take the general
+path, which assumes nothing of how the physics computes F_x, only that F_x(kappa) rises through
+the demanded value between its minimum and maximum; it has two stages, both through the public
+:func:`physics.simulate_batch`:
 
 1. :func:`tabulate`: for each group of traces that share a tyre and an operating condition
    (here: one drive, i.e. one tyre at one pressure), F_x on a grid of ``n_loads`` wheel loads
@@ -30,12 +35,15 @@ import numpy as np
 
 from physics import simulate_batch
 
-__all__ = ["KAPPA_NODES", "SlipTable", "tabulate", "solve"]
+__all__ = ["KAPPA_NODES", "FORCE_SHARE", "SlipTable", "tabulate", "solve", "solve_demands"]
 
 #: Normalised slip ratios kappa / mu_s of the table [-]: 49 nodes on [-0.3, 0.3], dense near
 #: zero (spacing 0.004 there, 0.04 at the ends). The brush tyre saturates at |kappa| ~ 0.23 mu_s.
 KAPPA_NODES = 0.3 * np.sinh(3.0 * np.linspace(-1.0, 1.0, 49)) / np.sinh(3.0)
 _MIN_SLOPE = 0.05  # floor of the normalised slope d f / d(kappa / mu) in a Newton step [-]
+#: |F_x| / (mu_d F_z) below which a demand is solved by the physics' own force solve [-]: below full
+#: sliding F_x(kappa) has one root on its rising branch, and well below it the solve converges fast.
+FORCE_SHARE = 0.8
 
 
 @dataclass(frozen=True)
@@ -194,3 +202,51 @@ def solve(table: SlipTable, group, load_N, mu_s, target_N, evaluate, tolerance_N
         if active.size == 0:
             break
     return {"slip_ratio": kappa, "Fx_N": fx, "saturated": saturated, "evaluations": count}
+
+
+def solve_demands(group, load_N, mu_s, mu_d, target_N, evaluate, evaluate_at_force, table_of,
+                  tolerance_N: float = 1.0, max_iterations: int = 40) -> dict:
+    """Slip ratios whose simulated F_x is within ``tolerance_N`` of ``target_N``, each trace by the
+    cheapest path that is safe for it (the module's docstring).
+
+    Parameters
+    ----------
+    group, load_N, mu_s, mu_d, target_N : ndarray (n,)
+        Table group, wheel load [N], static and dynamic friction [-] and demanded F_x [N] of each trace.
+    evaluate : callable
+        ``evaluate(rows, kappa) -> Fx_N``, as for :func:`solve`.
+    evaluate_at_force : callable or None
+        ``evaluate_at_force(rows, Fx_N) -> (kappa, Fx_N)``: simulates traces ``rows`` at demanded
+        forces (the caller keeps each row's latest result); None where the physics has no force
+        solve (the slip-only brush): every trace takes the general path.
+    table_of : callable
+        ``table_of(groups) -> SlipTable`` of the sorted unique groups ``groups`` (their rows in that order).
+    tolerance_N, max_iterations : float, int
+        As for :func:`solve`.
+
+    Returns
+    -------
+    dict
+        As :func:`solve`: ``slip_ratio``, ``Fx_N``, ``saturated``, ``evaluations``.
+    """
+    n = len(target_N)
+    out = {"slip_ratio": np.zeros(n), "Fx_N": np.full(n, np.nan), "saturated": np.zeros(n, bool),
+           "evaluations": np.zeros(n, dtype=np.int64)}
+    easy = np.abs(target_N) < FORCE_SHARE * mu_d * load_N if evaluate_at_force is not None else np.zeros(n, bool)
+    rows = np.flatnonzero(easy)
+    if rows.size:
+        try:
+            kappa, fx = evaluate_at_force(rows, target_N[rows])
+        except RuntimeError:  # a fixed point without a solution (rare): the general path for these traces
+            kappa, fx = np.zeros(rows.size), np.full(rows.size, np.inf)
+        out["slip_ratio"][rows], out["Fx_N"][rows], out["evaluations"][rows] = kappa, fx, 1
+        easy[rows] = np.abs(fx - target_N[rows]) <= tolerance_N
+    rest = np.flatnonzero(~easy)
+    if rest.size:
+        groups, local = np.unique(group[rest], return_inverse=True)
+        res = solve(table_of(groups), local, load_N[rest], mu_s[rest], target_N[rest],
+                    lambda r, k: evaluate(rest[r], k), tolerance_N, max_iterations)
+        for k in ("slip_ratio", "Fx_N", "saturated"):
+            out[k][rest] = res[k]
+        out["evaluations"][rest] += res["evaluations"]
+    return out

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from learn.dataset.slip import KAPPA_NODES, SlipTable, solve, tabulate
-from physics import PAPER_205_55R16, simulate_batch
+from learn.dataset.slip import FORCE_SHARE, KAPPA_NODES, SlipTable, solve, solve_demands, tabulate
+from physics import PAPER_205_55R16, simulate_batch, simulate_batch_at_force
 
 TIRE = PAPER_205_55R16
 GROUPS = {"pressure_Pa": np.array([210e3, 250e3, 280e3]), "speed_mps": np.array([8.0, 20.0, 33.0]),
@@ -48,6 +48,45 @@ def test_inverted_slip_reproduces_the_demand_checked_by_a_direct_simulation(tabl
     np.testing.assert_allclose(out["Fx_N"], direct, rtol=0, atol=1e-6)
     assert calls[0] == len(target) and sum(calls) < 2.2 * len(target)  # Newton: few re-simulations
     assert np.all(np.sign(out["slip_ratio"][ok & (np.abs(target) > 50)]) == np.sign(target[ok & (np.abs(target) > 50)]))
+
+
+def test_demands_within_reach_take_one_force_solve_and_the_others_the_table():
+    group, load, mu, target = _traces(n=240, seed=3)
+    mu_d = mu * GROUPS["mu_d"][group]
+    hard = np.arange(240) % 6 == 0  # hard braking and traction: 0.85-1.2 of full sliding
+    sign = np.where(np.arange(hard.sum()) % 2, 1, -1)
+    target[hard] = sign * np.linspace(0.85, 1.2, hard.sum()) * mu_d[hard] * load[hard]
+    forced, evaluated, tables = [], [], []
+
+    def evaluate(rows, kappa):
+        evaluated.append(rows)
+        return _physics(group[rows], load[rows], mu[rows], kappa).Fx_N
+
+    def at_force(rows, fx):
+        forced.append(rows)
+        g = group[rows]
+        r = simulate_batch_at_force(TIRE, load[rows], GROUPS["pressure_Pa"][g], GROUPS["speed_mps"][g], fx,
+                                    GROUPS["wear_m"][g], n_angles=256, mu_s=mu[rows], mu_d=mu_d[rows],
+                                    k_x=GROUPS["k_x"][g])
+        return r.slip_ratio, r.Fx_N
+
+    def table_of(groups):
+        tables.append(groups)
+        return tabulate(TIRE, {k: v[groups] for k, v in GROUPS.items()}, np.full(groups.size, 2900.0),
+                        np.full(groups.size, 5100.0))
+
+    out = solve_demands(group, load, mu, mu_d, target, evaluate, at_force, table_of, tolerance_N=0.5)
+    easy = np.abs(target) < FORCE_SHARE * mu_d * load
+    assert easy.sum() == 200 and len(forced) == 1
+    np.testing.assert_array_equal(forced[0], np.flatnonzero(easy))
+    assert not np.isin(np.concatenate(evaluated), np.flatnonzero(easy)).any()  # every force solve was kept
+    np.testing.assert_array_equal(tables[0], np.unique(group[~easy]))
+    np.testing.assert_array_equal(out["evaluations"][easy], 1)
+    ok = ~out["saturated"]
+    assert ok[easy].all() and out["saturated"][~easy].any()  # some demands beyond the peak
+    direct = _physics(group, load, mu, out["slip_ratio"], n_angles=1024).Fx_N  # independent call
+    assert np.max(np.abs(direct - target)[ok]) <= 0.5
+    np.testing.assert_allclose(out["Fx_N"], direct, rtol=0, atol=0.05)
 
 
 def test_table_alone_is_close(table):
