@@ -52,3 +52,20 @@ def test_a_step_waits_for_the_steps_it_needs_and_is_skipped_after_their_failure(
     with pytest.raises(SystemExit, match="steps failed: data, model$"):
         run_all._run_steps(broken)
     assert sorted(log.read_text().split()) == ["data", "other"]  # the dependent step never ran
+
+
+def test_a_step_that_takes_every_slot_runs_alone_and_keeps_its_place(tmp_path):
+    log = tmp_path / "log"
+
+    def note(word, delay=0.0):
+        return _py(f"import time; open({str(log)!r}, 'a').write('start-{word} '); time.sleep({delay}); "
+                   f"open({str(log)!r}, 'a').write('end-{word} ')")
+
+    run_all._run_steps([run_all.Step(note("wide", 0.3), "wide", slots=2), run_all.Step(note("a"), "a"),
+                        run_all.Step(note("b"), "b")])
+    assert log.read_text().split()[:2] == ["start-wide", "end-wide"]  # nothing beside it
+    log.write_text("")
+    run_all._run_steps([run_all.Step(note("a", 0.3), "a"), run_all.Step(note("wide"), "wide", slots=2),
+                        run_all.Step(note("b"), "b")])
+    # "b" would fit beside "a" but is listed after "wide", which waits for both slots
+    assert log.read_text().split() == ["start-a", "end-a", "start-wide", "end-wide", "start-b", "end-b"]

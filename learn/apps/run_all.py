@@ -22,8 +22,9 @@ their own processes (``python -m learn.apps.<app>``), all with one job id
    limit, tracked drive by drive);
 2. trains each model with ``treadwear-train model=<name>`` in its own process (so that the
    peak memory of each model is its own), run directories under ``runs/main/<stamp>/``; steps
-   1-2 run two at a time on one core each, the CNN as soon as the default dataset is complete,
-   beside the drive datasets and then the feature models;
+   1-2 run two at a time on one core each (the default dataset first, alone, on both cores), the
+   CNN as soon as the default dataset is complete, beside the drive datasets and then the feature
+   models;
 3. re-evaluates the saved models with ``treadwear-evaluate`` and writes the combined report to
    ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file),
    with the drive-level section (tyres at held-out wear levels, one estimate per drive) and
@@ -164,19 +165,22 @@ def _init_store(uri: str) -> None:
 
 @dataclass(frozen=True)
 class Step:
-    """One step of the job: its command line, its name, extra environment and the steps it waits for."""
+    """One step of the job: its command line, its name, extra environment, the steps it waits for
+    and the slots (cores) it takes."""
 
     cmd: list[str]
     name: str
     env: dict | None = None
     after: tuple[str, ...] = ()
+    slots: int = 1
 
 
 def _run_steps(steps: list[Step]) -> None:
-    """Run ``steps`` :data:`SLOTS` at a time: whenever a slot is free, the first listed step whose
-    ``after`` steps have all ended starts. A step that waits for a failed one does not run; exit
-    after all the others have ended if any failed (the results of the others stay: generation
-    resumes)."""
+    """Run ``steps`` on :data:`SLOTS` slots: whenever slots are free, the listed steps whose ``after``
+    steps have all ended start in list order while their ``slots`` fit (a step that does not fit
+    yet holds back the ready steps listed after it). A step that waits for a failed one does not
+    run; exit after all the others have ended if any failed (the results of the others stay:
+    generation resumes)."""
     names = {s.name for s in steps}
     pending, running, ended, failed = list(steps), {}, set(), []
     with ThreadPoolExecutor(max_workers=SLOTS) as pool:
@@ -184,9 +188,12 @@ def _run_steps(steps: list[Step]) -> None:
             for s in [s for s in pending if any(a in failed for a in s.after)]:
                 pending.remove(s)
                 failed.append(s.name)
-            ready = [s for s in pending if all(a in ended or a not in names for a in s.after)]
-            for s in ready[:SLOTS - len(running)]:
+            free = SLOTS - sum(s.slots for s in running.values())
+            for s in [s for s in pending if all(a in ended or a not in names for a in s.after)]:
+                if min(s.slots, SLOTS) > free:
+                    break
                 pending.remove(s)
+                free -= min(s.slots, SLOTS)
                 running[pool.submit(_step, s.cmd, s.name, s.env)] = s
             if not running:
                 break
@@ -226,10 +233,12 @@ def main(argv=None) -> int:
     data = Path(args.data_dir)
     t0 = time.perf_counter()
     gen = f"generate {data.name}"
-    steps = []  # every dataset not yet complete (one worker each), then the models
+    # Every dataset not yet complete, then the models. The default dataset comes first, on both
+    # cores (two workers: the CNN, the longest step, waits for it); the others take one worker each.
+    steps = []
     if not (data / "manifest.json").exists():
-        steps.append(Step([*_app("generate"), f"out_dir={data}", "progress=false", "workers=1",
-                           f"mlflow.tracking_uri={uri}", *args.generate], gen))
+        steps.append(Step([*_app("generate"), f"out_dir={data}", "progress=false", f"workers={SLOTS}",
+                           f"mlflow.tracking_uri={uri}", *args.generate], gen, slots=SLOTS))
     drives = None if args.drives_dir == "none" or "cnn_nll" not in args.models else Path(args.drives_dir)
     if drives is not None:
         train_levels, heldout = wear_split()
