@@ -192,16 +192,25 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
     """A :class:`mlflow.data.pandas_dataset.PandasDataset` of the labels (target ``wear_mm``).
 
     The digest is the first 32 hex digits of the manifest's ``dataset_sha256`` (strain and
-    labels), so two runs that used the same bytes log the same dataset.
+    labels), so two runs that used the same bytes log the same dataset. The schema is MLflow's
+    own inference, column types from the first rows and "required" from a vectorised NaN check
+    (MLflow's visits every value in Python: 4.5 s for the default dataset's labels).
     """
     import mlflow.data
+    from mlflow.models import infer_signature
+    from mlflow.types import ColSpec, Schema
 
     frame = labels.copy()
     for column in frame.select_dtypes("category"):  # regime, and cycle / pressure_state of drives
         frame[column] = frame[column].astype(str)
     with _quiet():
-        return mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
-                                       name=manifest["name"], digest=manifest["dataset_sha256"][:32])
+        out = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
+                                      name=manifest["name"], digest=manifest["dataset_sha256"][:32])
+        types = infer_signature(frame.head(256)).inputs
+    missing = frame.isna().any()
+    out.__dict__["schema"] = Schema([ColSpec(type=c.type, name=c.name, required=not bool(missing[c.name]))
+                                     for c in types.inputs])  # PandasDataset.schema is a cached_property
+    return out
 
 
 def _log_input(dataset, context: str) -> None:

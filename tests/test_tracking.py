@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 import pytest
 
 from learn.tracking import DEFAULT_TRACKING_URI, experiment_id, log_metrics, params, tracking_uri
@@ -150,3 +152,22 @@ def test_log_metrics_skips_non_finite_wear_rows(store):
                                              "load_rmse_pct": 2.0}]}})
     logged = store["client"].get_run(run.info.run_id).data.metrics
     assert logged == {"val/wear_0mm/load_rmse_pct": 2.0}
+
+
+def test_logged_dataset_schema_is_mlflows_own_inference():
+    """The fast schema (types from the first rows, required from a vectorised NaN check) equals
+    MLflow's inference over every value, for numbers, strings, categories, ints and missing values."""
+    import pandas as pd
+    from mlflow.types.utils import _infer_schema
+
+    from learn.tracking import mlflow_dataset
+
+    n = 600
+    labels = pd.DataFrame({"wear_mm": np.linspace(0, 6, n), "tyre_id": np.arange(n),
+                           "regime": pd.Categorical(np.where(np.arange(n) % 3, "cruise", "brake")),
+                           "note": ["a"] * n, "flag": np.arange(n) % 2 == 0,
+                           "late_gap": np.r_[np.ones(n - 1), np.nan]})  # missing only after the first rows
+    ds = mlflow_dataset("/tmp/x", labels, {"name": "d", "dataset_sha256": "0" * 64})
+    frame = labels.assign(regime=labels["regime"].astype(str))
+    assert ds.schema.to_dict() == _infer_schema(frame).to_dict()
+    assert [c["required"] for c in ds.schema.to_dict()] == [True, True, True, True, True, False]
