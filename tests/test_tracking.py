@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-
 import pytest
 
 from learn.tracking import DEFAULT_TRACKING_URI, experiment_id, log_metrics, params, tracking_uri
