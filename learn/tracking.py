@@ -6,14 +6,13 @@ or :data:`DEFAULT_TRACKING_URI` (MLflow 3's embedded sqlite store in the working
 relative sqlite and file paths are made absolute, since runs may change directories.
 
 Lineage: a generation run logs its dataset as an MLflow dataset input named after the dataset
-directory with the manifest's content digest; a training run logs the same dataset (same name
-and digest) so MLflow links it back to the generation run. A training run logs the composed
-config (flattened params and the YAML file), per-epoch metrics (Lightning's ``MLFlowLogger``
-attached to the same run), the report and the model with its signature. Export registers the
-ONNX file under a model name (a pyfunc that checks its inputs like ``treadwear-predict``), tags
-the version with its held-out RMSE and dataset hash and points the alias ``champion`` at it.
-Every run of one job (``make run``) carries the tag ``job_id`` (:data:`JOB_ID_ENV`). mlflow
-is imported inside the functions: importing this module costs nothing.
+directory with the manifest's content digest; a training run logs the same dataset (same name and
+digest) so MLflow links it back to the generation run. A training run logs the composed config
+(flattened params and the YAML file), per-epoch metrics (Lightning's ``MLFlowLogger`` on the same
+run), the report and the model with its signature. Export registers the ONNX file under a model
+name (a pyfunc that checks its inputs like ``treadwear-predict``), tags the version with its
+held-out RMSE and dataset hash and points the alias ``champion`` at it. Every run of one job
+(``make run``) carries the tag ``job_id`` (:data:`JOB_ID_ENV`). mlflow is imported inside the functions.
 """
 
 from __future__ import annotations
@@ -44,7 +43,6 @@ _MAX_PARAM_CHARS = 6000  # MLflow's limit on a param value
 def new_job_id() -> str:
     """A fresh job id: local time and 6 random hex digits (``20250101-120000-1a2b3c``)."""
     import secrets
-    import time
 
     return f"{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(3)}"
 
@@ -192,17 +190,14 @@ def mlflow_dataset(path: Path, labels, manifest: dict):
     """A :class:`mlflow.data.pandas_dataset.PandasDataset` of the labels (target ``wear_mm``).
 
     The digest is the first 32 hex digits of the manifest's ``dataset_sha256`` (strain and
-    labels), so two runs that used the same bytes log the same dataset. The schema is MLflow's
-    own inference, column types from the first rows and "required" from a vectorised NaN check
-    (MLflow's visits every value in Python: 4.5 s for the default dataset's labels).
+    labels), so two runs that used the same bytes log the same dataset. The schema is MLflow's, but
+    "required" comes from a vectorised NaN check (MLflow's visits every value: 4.5 s for 98k rows).
     """
     import mlflow.data
     from mlflow.models import infer_signature
     from mlflow.types import ColSpec, Schema
 
-    frame = labels.copy()
-    for column in frame.select_dtypes("category"):  # regime, and cycle / pressure_state of drives
-        frame[column] = frame[column].astype(str)
+    frame = labels.astype({c: str for c in labels.select_dtypes("category").columns})  # regime, cycle, ...
     with _quiet():
         out = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), targets="wear_mm",
                                       name=manifest["name"], digest=manifest["dataset_sha256"][:32])
@@ -269,9 +264,7 @@ def log_generation(cfg: dict, job, manifest: dict, labels, figure: Path, datacar
         metrics = {"n_traces": manifest["n_traces"], "n_shards": job.n_shards,
                    "traces_generated": summary["generated"], "generation_s": summary["seconds"]}
         metrics.update({k: manifest[k] for k in ("n_drives", "n_tyres") if k in manifest})
-        for k in ("traces_per_s", "drives_per_s"):
-            if summary.get(k):
-                metrics[k] = summary[k]
+        metrics.update({k: summary[k] for k in ("traces_per_s", "drives_per_s") if summary.get(k)})
         metrics.update({f"drives_wear_{w}mm": c for w, c in manifest.get("drives_per_wear_level", {}).items()})
         metrics.update({f"traces_wear_{w}mm": c for w, c in manifest["counts_per_wear_level"].items()})
         mlflow.log_metrics(metrics)
@@ -295,8 +288,7 @@ def log_model(family: str, model, inputs, outputs, *, pip_requirements: list[str
     """
     from mlflow.models import infer_signature
 
-    signature = infer_signature(inputs, outputs)
-    example = inputs[:2]
+    signature, example = infer_signature(inputs, outputs), inputs[:2]
     if family == "cnn":
         import mlflow.pytorch
 
@@ -322,14 +314,13 @@ def register_onnx(onnx_path, card: dict, *, name: str, uri: str | None = None,
     With ``python_model`` (the path of :mod:`learn.deploy.pyfunc_model`) the model is a pyfunc
     "models from code" that runs the input checks and resampling of ``treadwear-predict`` around
     the ONNX file (its artifacts: the ONNX file and ``card_file``, the package's code with it);
-    without it, the plain ``mlflow.onnx`` flavour. The signature takes ``strain`` (-1, -1): any angle count, resampled.
-    ``example`` (``{input name: array}``, a few traces) is the input example. The run is the
-    training run ``card["mlflow_run_id"]`` when it exists in this tracking store (the version
-    then links to its training metrics), else a new run in ``experiment`` tagged with it.
-
-    The version gets the tags ``tags`` (e.g. the held-out RMSE and the dataset hash) and the
-    job id (:func:`job_tags`); ``alias`` (``champion``; None: none) then points at it, so that
-    ``models:/<name>@<alias>`` serves it. Returns ``{"name", "version", "model_uri", "alias_uri",
+    without it, the plain ``mlflow.onnx`` flavour. The signature takes ``strain`` (-1, -1): any
+    angle count, resampled. ``example`` (``{input name: array}``, a few traces) is the input
+    example. The run is the training run ``card["mlflow_run_id"]`` when it exists in this store
+    (the version then links to its training metrics), else a new run in ``experiment`` tagged with
+    it. The version gets the tags ``tags`` (e.g. the held-out RMSE and the dataset hash) and the
+    job id (:func:`job_tags`); ``alias`` (``champion``; None: none) then points at it
+    (``models:/<name>@<alias>`` serves it). Returns ``{"name", "version", "model_uri", "alias_uri",
     "run_id", "tracking_uri"}``.
     """
     import mlflow
