@@ -131,3 +131,44 @@ def test_any_monotone_curve_with_offset_at_zero_slip():
     assert not out["saturated"].any()
     assert np.max(np.abs(fx(load, mu, out["slip_ratio"]) - target)) <= 0.3
     assert np.all(out["slip_ratio"][:5] < 0)
+
+
+@pytest.mark.parametrize("failure", ["raises", "misses"])
+def test_a_force_solve_that_fails_or_misses_falls_back_to_the_table(failure):
+    """A force solve that raises (no fixed point) or misses the tolerance leaves its traces to the
+    general path, which still meets every demand; only the drives of those traces get tables."""
+    def fx(load, mu, kappa):
+        return mu * load * 0.8 * np.tanh(18.0 * (kappa / mu) / 0.8)
+
+    loads = np.array([[3000.0, 4000.0, 5000.0]] * 2)
+    f = fx(loads[:, :, None], 1.0, KAPPA_NODES[None, None, :]) / loads[:, :, None]
+    rng = np.random.default_rng(4)
+    n = 60
+    group, load, mu = np.arange(n) % 2, rng.uniform(3000, 5000, n), rng.uniform(0.5, 1.1, n)
+    target = rng.uniform(-0.5, 0.5, n) * mu * load
+    tables = []
+
+    def at_force(rows, demand):
+        if failure == "raises":
+            raise RuntimeError("ring-brush fixed point: 1 trace(s) did not converge")
+        kappa = 0.8 * mu[rows] * np.arctanh(demand / (0.8 * mu[rows] * load[rows])) / 18.0
+        kappa[group[rows] == 1] *= 1.5  # drive 1's solve lands elsewhere
+        return kappa, fx(load[rows], mu[rows], kappa)
+
+    def table_of(groups):
+        tables.append(groups)
+        return SlipTable(loads[groups], f[groups])
+
+    out = solve_demands(group, load, mu, mu * 0.9, target, lambda rows, k: fx(load[rows], mu[rows], k), at_force,
+                        table_of, tolerance_N=0.3)
+    assert np.max(np.abs(fx(load, mu, out["slip_ratio"]) - target)) <= 0.3 and not out["saturated"].any()
+    assert len(tables) == 1
+    if failure == "raises":  # every trace: the failed call, then at least one general-path simulation
+        np.testing.assert_array_equal(tables[0], [0, 1])
+        assert np.all(out["evaluations"] >= 2)
+    else:  # drive 0's solves were kept; drive 1's that missed by more than 0.3 N were redone
+        np.testing.assert_array_equal(tables[0], [1])
+        assert np.all(out["evaluations"][group == 0] == 1)
+        kappa = 0.8 * mu * np.arctanh(target / (0.8 * mu * load)) / 18.0 * 1.5
+        missed = (group == 1) & (np.abs(fx(load, mu, kappa) - target) > 0.3)
+        assert missed.sum() > 20 and np.all(out["evaluations"][missed] >= 2)
