@@ -218,8 +218,8 @@ def solve_vertical(grid, D, Fz, R0, k_t, a0):
     cols = [np.ascontiguousarray(v[:, 0]) for v in (Fz, R0, k_t)]
     for _ in range(_VERTICAL_MAX_ITER):
         conforming_step(VERTICAL, W, W, np.ascontiguousarray(C.real), np.ascontiguousarray(C.imag), q, rho, q_w,
-                        *cols, one, one, one.copy(), np.zeros(B, bool), one, one, one, one, np.arange(B), A, A_K, LU,
-                        piv, sig, grid.x, grid.sec,
+                        *cols, one, one, one.copy(), np.zeros(B, bool), one, one, one, one, one, np.arange(B), A, A_K,
+                        LU, piv, sig, grid.x, grid.sec,
                         grid.dx, grid.R, grid.left, grid.t, grid.inv_S, grid.i4, grid.w4, INNER_GAIN, tol,
                         INNER_MAX_VERTICAL, g, slide, x_le, x_te, overflow, res, step)
         if np.all((res <= tol) | overflow):

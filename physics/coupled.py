@@ -30,8 +30,6 @@ MU_TOL = 5e-8  # relative Newton step of mu = 1 / R_e at which free rolling is c
 # Relative change of mu after which D(Omega = V mu) is recomputed during free rolling. Omega enters
 # D through the damping only: 1e-3 of Omega changes R_e by less than 1e-10 m (a test).
 D_REFRESH = 1e-3
-
-
 def lever_arm_target(x, q_z, hub_height, k_x):
     """Sum of the bristle deflections [m] at zero wheel torque (free rolling, Sec. 6.5).
 
@@ -105,7 +103,7 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
         w_le=np.concatenate([np.cos(arg_le), np.sin(arg_le)], axis=1) * np.concatenate([1.0 - n**2] * 2),
         tol=col(SHEAR_TOL * c["load_N"] / (2 * a * k_x)),  # on the deflection: tau = k_x e
         F_vert=F_vert, mu=1.0 / col(R0), mu_D=np.full((B, 1), np.nan),
-        first_step=np.ones((B, 1), bool), slide=np.zeros((B, G), np.float32), D=None,
+        first_step=np.ones((B, 1), bool), slide=np.zeros((B, G), np.float32), D=None, mu_free=None,
         bristles=BristleField(inside, bs, bd), stored=("mu", "slide"),
     )
     prob.D_of = D_of  # per-trace parameters of D go with the rows, see _Rows.take
@@ -117,7 +115,7 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
     mu = prob.mu.copy()  # 1 / R_e (prob.mu is updated in place by finished rows)
     it_force = 0
     if "Fx_target_N" in c:  # the free-rolling map's Newton step of mu, towards F_x = k_x dx sum e
-        prob.e_target = c["Fx_target_N"] / (prob.k_x * R * key[1])
+        prob.e_target, prob.mu_free = c["Fx_target_N"] / (prob.k_x * R * key[1]), mu.copy()
         e, it_force = solve_stage(lambda r, x_: ctx.free_rolling(r, x_), prob, e, "demanded F_x", mu_d)
         kappa = prob.mu / mu - 1.0
     prob.mu_slip = (1.0 + kappa) * mu
@@ -209,7 +207,13 @@ class _Context:
         E += S
         g, dedmu, r.slide = r.bristles.deflection(E, P)
         dF = np.sum(dedmu, axis=1, keepdims=True, dtype=float)
-        step = (np.sum(g, axis=1, keepdims=True, dtype=float) - r.e_target) / np.where(dF > 0, dF, np.inf)
+        residual = np.sum(g, axis=1, keepdims=True, dtype=float) - r.e_target
+        if r.mu_free is None:  # zero wheel torque
+            step = residual / np.where(dF > 0, dF, np.inf)
+        else:  # a demanded F_x
+            from .kernels import force_step
+
+            step = force_step(residual, dF, r.mu, r.mu_free)
         r.mu = r.mu - step
         dedmu *= step.astype(np.float32)
         g -= dedmu

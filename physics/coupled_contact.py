@@ -166,7 +166,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         tol=(SHEAR_TOL * Fz[:, 0] / (2 * a * k_x))[:, None], tol_q=CONTACT_TOL * Fz[:, 0] / (2 * a),
         mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0, first_step=np.ones(B, bool),
         slide=np.zeros(q.shape), mu_s_used=_vec(p["mu_s"], B), mu_d=mu_d, kappa=kappa, stored=_STORED,
-        rows=np.arange(B), shared=_SHARED, e_force=np.zeros(B),
+        rows=np.arange(B), shared=_SHARED, e_force=np.zeros(B), mu_free=np.ones(B),
     )
     prob.D_of = D_of
     prob.plain_fallback = False  # Anderson throughout: the contact's coupling can turn the plain map away
@@ -185,7 +185,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         R_e = 1.0 / prob.mu
         it_force = 0
         if "Fx_target_N" in c:  # mu (so kappa) by Newton steps towards F_x = k_x dx sum e, R_e kept
-            prob.e_force = c["Fx_target_N"][:, 0] / (k_x * grid.dx)
+            prob.e_force, prob.mu_free = c["Fx_target_N"][:, 0] / (k_x * grid.dx), prob.mu.copy()
             prob.tol, prob.tol_q = tol * _FREE_LOOSE, tol_q * _FREE_LOOSE  # the slipping stage polishes
             e, it_force = solve_stage(maps.force, prob, e, "demanded F_x", mu_d)
             prob.tol, prob.tol_q = tol, tol_q
@@ -235,9 +235,9 @@ class _Maps:
         res_q = np.empty(B)
         conforming_step(mode, W, Kp, np.ascontiguousarray(Cr), np.ascontiguousarray(Ci), r.q, r.rho,
                         r.q_w, r.Fz, r.R0, r.k_t, r.k_x, r.z_t, r.mu, r.first_step, r.mu_s_used, r.mu_d, r.kappa,
-                        r.e_force, r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left, g.t,
-                        g.inv_S, g.i4, g.w4, INNER_GAIN, r.tol_q, INNER_MAX, out, r.slide, r.x_le, r.x_te, r.overflow,
-                        res_q, step)
+                        r.e_force, r.mu_free, r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left,
+                        g.t, g.inv_S, g.i4, g.w4, INNER_GAIN, r.tol_q, INNER_MAX, out, r.slide, r.x_le, r.x_te,
+                        r.overflow, res_q, step)
         ok = res_q <= r.tol_q
         if mode in (FREE_ROLLING, FORCE):
             ok &= np.abs(step) < MU_TOL * r.mu

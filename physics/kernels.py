@@ -1,11 +1,11 @@
 """Compiled per-trace kernels of the conforming contact's fixed point (numba; docs/physics.md, Sec. 6.4).
 
 One call of :func:`conforming_step` does, for every trace of a block, the work between two ring
-solutions: the contact's Newton steps (:mod:`physics.conforming`), its edges, the bristles' tip
-path, the stick/slip pass along the contact and, at free rolling, the Newton step of mu towards
-zero wheel torque. The ring itself (modal products shared by the block) stays in BLAS. The
-arithmetic is that of the numpy reference code it replaces (:func:`physics.conforming.newton_step`,
-:class:`physics.shear.BristleField`), point by point; tests compare them.
+solutions: the contact's Newton steps (:mod:`physics.conforming`), its edges, the bristles' tip path,
+the stick/slip pass and, at free rolling (or towards a demanded F_x), the Newton step of mu. The ring
+(modal products shared by the block) stays in BLAS. The arithmetic is that of the numpy reference
+code it replaces (:func:`physics.conforming.newton_step`, :class:`physics.shear.BristleField`),
+point by point; tests compare them.
 
 Hat functions: fine point j lies between coarse nodes left[j] and left[j] + 1 with weights
 (1 - t[j], t[j]); hat I sums to S[I] over the grid (Psi_I = Phi_I / S_I). A smooth field known at
@@ -16,24 +16,36 @@ the nodes (the ring's W and K under the hat loads) is interpolated to point j by
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
 
-__all__ = ["conforming_step", "modal_amplitudes", "stick_slip", "FREE_ROLLING", "SLIPPING", "SLIP_ONLY", "VERTICAL",
-           "FORCE"]
+__all__ = ["conforming_step", "modal_amplitudes", "stick_slip", "force_step", "FREE_ROLLING", "SLIPPING", "SLIP_ONLY",
+           "VERTICAL", "FORCE"]
 
 FREE_ROLLING, SLIPPING, SLIP_ONLY, VERTICAL, FORCE = 0, 1, 2, 3, 4
+#: A step towards a demanded F_x moves kappa by at most FORCE_KAPPA_STEP or half of itself (a step from a
+#: half-converged shear field must not throw it far), to |kappa| <= FORCE_KAPPA_MAX (roots: within ~0.5).
+FORCE_KAPPA_STEP, FORCE_KAPPA_MAX = 0.03, 0.9
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def force_step(residual, slope, mu, mu_free):
+    """The step of mu towards a demanded F_x (mu -= step; both contacts), in the trust region above:
+    Newton's, residual / slope; where all bristles slide (slope 0, F_x = mu_d F_z beyond every demand
+    below it) kappa = mu / mu_free - 1 is halved."""
+    st = residual / slope if slope > 0.0 else (0.5 * (mu - mu_free) if residual != 0.0 else 0.0)
+    reach = mu_free * max(0.5 * abs(mu / mu_free - 1.0), FORCE_KAPPA_STEP)
+    st = min(max(st, -reach), reach)
+    return mu - min(max(mu - st, mu_free * (1.0 - FORCE_KAPPA_MAX)), mu_free * (1.0 + FORCE_KAPPA_MAX))
 
 
 @njit(cache=True)
 def _lu(M, piv, n):
     """LU factorisation of M in place with partial pivoting (row swaps in piv)."""
     for k in range(n):
-        p = k
-        big = abs(M[k, k])
+        p, big = k, abs(M[k, k])
         for i in range(k + 1, n):
             if abs(M[i, k]) > big:
-                big = abs(M[i, k])
-                p = i
+                big, p = abs(M[i, k]), i
         piv[k] = p
         if p != k:
             for j in range(n):
@@ -72,8 +84,7 @@ def modal_amplitudes(Fv, pr, w_lo, w_hi, ir, ii, cs):
     deflection [Re T, Im T], m = -1..N+1 (B, 2(N+3)); F_shear,n = w_lo T_{n-1} + w_hi T_{n+1}
     (:func:`physics.bases.forces_from_transform`, k_x folded in); ir + i ii = 1 / D.
     """
-    B, N1 = w_lo.shape
-    M = N1 + 2
+    (B, N1), M = w_lo.shape, w_lo.shape[1] + 2
     for b in range(B):
         for n in range(N1):
             Fr = Fv[b, n] + w_lo[b, n] * pr[b, n] + w_hi[b, n] * pr[b, n + 2]
@@ -104,8 +115,7 @@ def _newton(W, q, rho, Fz, R0, kt, A, sec, dx, left, t, inv_S, i4, w4, q_out, qw
         rhs[i] = 0.0
     f = Fz
     res = 0.0
-    j0 = -1
-    j1 = -1
+    j0 = j1 = -1
     count = 0
     for j in range(G):
         d = R0 + W[j] - (R0 - rho) * sec[j]
@@ -237,8 +247,7 @@ def stick_slip(E, P, bs, bd, j0, j1, g, dedmu, slide):
 @njit(cache=True)
 def _coarse_change(q_new, q, left, t, inv_S, z):
     """z = Psi^T (q_new - q): the coarse pressure change (m,)."""
-    for I in range(z.shape[0]):
-        z[I] = 0.0
+    z[:] = 0.0
     for j in range(q.shape[0]):
         dq = q_new[j] - q[j]
         I = left[j]
@@ -258,28 +267,22 @@ def _matvec(A, z, out):  # out = A z
 
 @njit(cache=True)
 def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa, e_force,
-                    rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
+                    mu_free, rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
                     g, slide, x_le, x_te, overflow, res_q, step):
     """Everything between two ring solutions, for every trace (rows b) of a block.
 
     In: ``W``, ``Kp`` the ring's W and R^2 K at the grid (B, G) for the current pressure ``q`` and
     stress; ``Cr``, ``Ci`` its modal amplitudes (B, N+1). Updated in place: ``q``, ``rho``,
-    ``mu``, ``first``. ``e_force``: the sum of the bristle deflections that mode FORCE drives mu
-    towards (F_x / (k_x dx); unused otherwise). Out: ``q_w`` (the Winkler pressure at the current iterate), ``g`` (next
-    bristle deflection), ``slide``, ``x_le``, ``x_te``, ``overflow``, ``res_q`` (the contact's
-    exact residual) and ``step`` (mu's Newton step; 0 unless free rolling or FORCE). ``mode`` VERTICAL does
-    the contact and its edges only. Trace b's preconditioner ``A``, ``A_K`` and factored Newton matrix
-    ``LU``, ``piv``, ``sig`` (its contact points; sig[., 0] = -2: none yet) are row ``rows[b]`` of theirs.
+    ``mu``, ``first``. Mode FORCE drives mu from free rolling's ``mu_free`` towards a sum ``e_force``
+    of the bristle deflections (F_x / (k_x dx); :func:`force_step`). Out: ``q_w`` (the Winkler
+    pressure at the current iterate), ``g`` (next bristle deflection), ``slide``, ``x_le``, ``x_te``,
+    ``overflow``, ``res_q`` (the contact's exact residual) and ``step`` (mu's Newton step; 0 but at
+    free rolling and in FORCE). ``mode`` VERTICAL does the contact and its edges only. Trace b's
+    preconditioner ``A``, ``A_K`` and factored Newton matrix ``LU``, ``piv``, ``sig`` (its contact
+    points; sig[., 0] = -2: none yet) are row ``rows[b]`` of theirs.
     """
-    B, G = W.shape
-    m = A.shape[1]
-    N1 = Cr.shape[1]
-    T = np.empty((m, m))
-    v = np.empty(m)
-    rhs = np.empty(m + 1)
-    Az = np.empty(m)
-    AzK = np.empty(m)
-    z = np.empty(m)
+    (B, G), m, N1 = W.shape, A.shape[1], Cr.shape[1]
+    T, v, rhs, Az, AzK, z = np.empty((m, m)), np.empty(m), np.empty(m + 1), np.empty(m), np.empty(m), np.empty(m)
     Wc, q_new, q_tmp, qw_tmp, P, E = np.empty(G), np.empty(G), np.empty(G), np.empty(G), np.empty(G), np.empty(G)
     bs, bd, dedmu, dK = np.empty(G), np.empty(G), np.empty(G), np.empty(G)
     for b in range(B):
@@ -310,8 +313,7 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
         _coarse_change(q_new, q[b], left, t, inv_S, z)
         _matvec(Ab, z, Az)
         _matvec(A_K[rb], z, AzK)
-        j0 = -1
-        j1 = -1
+        j0 = j1 = -1
         for j in range(G):
             Wc[j] = R0[b] + W[b, j] + _interp(Az, i4, w4, j) - (R0[b] - rho1) * sec[j]  # overlap delta
             if Wc[j] > 0.0:
@@ -389,7 +391,8 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
             for j in range(j0, j1 + 1):
                 sg += g[b, j]
                 sd += dedmu[j]
-            st = (sg - target) / sd if sd > 0.0 else 0.0
+            free = (sg - target) / sd if sd > 0.0 else 0.0
+            st = force_step(sg - target, sd, mu[b], mu_free[b]) if mode == FORCE else free
             mu[b] -= st
             step[b] = st
             for j in range(j0, j1 + 1):

@@ -240,7 +240,10 @@ def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_m
     free rolling (which fixes R_e), Newton steps of mu = (1 + kappa) / R_e towards the demanded
     F_x = sum tau dx run inside the ring-brush fixed point, then the solve at the slip ratio found
     polishes the trace. So the trace is :func:`simulate_batch`'s at ``result.slip_ratio`` (to the
-    fixed point's tolerance), and ``result.Fx_N`` is the demand to a small fraction of a newton.
+    fixed point's tolerance), and ``result.Fx_N`` is the demand to a small fraction of a newton;
+    but where the stick/slip state is bistable (docs/physics.md, Sec. 6.4; about one trace in
+    6,000 of demands below 0.8 mu_d F_z) the two solves may settle in different states, with
+    another ``static_friction_used``, both converged.
 
     A demand must lie on the rising branch of F_x(kappa): between the forces of full sliding,
     +-mu_d F_z, is safe; beyond the peak of the curve there is no solution, and on its falling

@@ -55,3 +55,23 @@ def test_force_solve_refuses_bad_demands_before_any_work():
         simulate_batch_at_force(PAPER_EXACT, 4000.0, 2.2e5, 10.0, 100.0, 0.0)
     with pytest.raises(ValueError, match="unknown per-trace keyword"):
         simulate_batch(p, 4000.0, 2.2e5, 10.0, 0.0, 0.0, Fx_N=100.0)
+
+
+@pytest.mark.parametrize("contact", ["conforming", "prescribed"])
+def test_force_solve_converges_on_hard_inputs(contact):
+    """Standing and slow wheels, a tread worn to its last half millimetre, mu_d = mu_s, soft and stiff
+    treads and demands up to 0.99 of full sliding: every trace meets its demand with a slip ratio
+    inside (-1, 1) (a Newton step from a half-converged shear field once threw kappa to -361 and
+    stopped at full sliding with the demand missed by 6 kN)."""
+    p = TireParameters(contact=contact)
+    rng = np.random.default_rng(42)
+    n = 160
+    c = dict(load_N=rng.uniform(1500, 8000, n), pressure_Pa=rng.uniform(1.6e5, 3.0e5, n),
+             speed_mps=np.r_[np.zeros(8), rng.uniform(0.5, 45, n - 8)], wear_m=rng.uniform(0, 7.5e-3, n),
+             mu_s=rng.uniform(0.4, 1.2, n), zeta=rng.uniform(0, 0.1, n), k_x=p.k_x * rng.uniform(0.7, 1.3, n))
+    c["mu_d"] = c["mu_s"] * np.r_[np.ones(n // 4), rng.uniform(0.6, 1.0, n - n // 4)]
+    demand = rng.uniform(-0.99, 0.99, n) * c["mu_d"] * c["load_N"]
+    r = simulate_batch_at_force(p, Fx_N=demand, n_angles=128, **c)
+    np.testing.assert_allclose(r.Fx_N, demand, rtol=0, atol=0.1)
+    assert np.all(np.abs(r.slip_ratio) < 0.6) and np.all(r.sliding_fraction < 1.0)
+    assert np.all(r.static_friction_used <= c["mu_s"] + 1e-12) and np.all(r.static_friction_used >= c["mu_d"] - 1e-12)
