@@ -146,18 +146,17 @@ def _solve_slip(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, mu_s, dem
 
 def _tables(job, drives, tyres, tyre_of_drive, wear_mm, drv, load, inputs, cars, need):
     """The F_x(kappa) tables of drives ``need`` (sorted rows of ``drives``), in that order."""
-    n_drv = len(drives["drive_id"])
-    lo, hi, speed = np.empty(n_drv), np.empty(n_drv), np.empty(n_drv)
-    static = np.broadcast_to(_select(cars, np.arange(n_drv)).instrumented(np.full(n_drv, 10.0),
-                                                                         np.zeros(n_drv))[0], (n_drv,))
-    for i in range(n_drv):  # per drive (not per trace): the load range and a reference speed
+    lo, hi, speed = np.empty(len(need)), np.empty(len(need)), np.empty(len(need))
+    static = np.broadcast_to(_select(cars, need).instrumented(np.full(len(need), 10.0),
+                                                              np.zeros(len(need)))[0], (len(need),))
+    for k, i in enumerate(need):  # per drive (not per trace): the load range and a reference speed
         m = drv == i
-        lo[i], hi[i] = (load[m].min(), load[m].max()) if m.any() else (static[i], static[i])
-        speed[i] = inputs["speed_mps"][m].mean() if m.any() else 10.0
+        lo[k], hi[k] = (load[m].min(), load[m].max()) if m.any() else (static[k], static[k])
+        speed[k] = inputs["speed_mps"][m].mean() if m.any() else 10.0
     t = tyre_of_drive[need]
-    groups = {"pressure_Pa": drives["pressure_kPa"][need] * 1e3, "speed_mps": speed[need],
+    groups = {"pressure_Pa": drives["pressure_kPa"][need] * 1e3, "speed_mps": speed,
               "wear_m": wear_mm[need] * 1e-3, "mu_d": tyres["mu_d_over_mu_s"][t], **_tyre_inputs(tyres, t)}
-    return tabulate(job.tire, groups, lo[need], hi[need], load_grid=job.load_grid)
+    return tabulate(job.tire, groups, lo, hi, load_grid=job.load_grid)
 
 
 def _labels(job, drives, revs, tyres, tyre, wear_labels, load, demand, slip, inputs, extra, cars) -> pd.DataFrame:
