@@ -173,6 +173,31 @@ def composition_message(exc: BaseException) -> str:
 _SHOW_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc")
 
 
+def _list_groups_only_where_shown():
+    """Hydra's ``--help`` lists every config group for ``$APP_CONFIG_GROUPS`` and
+    ``$HYDRA_CONFIG_GROUPS`` (about 130 deep copies of its config repository: 2-4 s) even where the
+    template shows neither, as none of conf/hydra/help's do: list them only for a template that
+    names them. Idempotent; Hydra's own ``get_help`` still renders the text."""
+    from hydra._internal.hydra import Hydra
+
+    if getattr(Hydra.get_help, "_lists_only_where_shown", False):
+        return
+    get_help = Hydra.get_help
+
+    @functools.wraps(get_help)
+    def lazy(self, help_cfg, cfg, args_parser, resolve):
+        if "CONFIG_GROUPS" in str(help_cfg.template):
+            return get_help(self, help_cfg, cfg, args_parser, resolve)
+        self.format_config_groups = lambda *args, **kwargs: ""  # shadows the method on this instance
+        try:
+            return get_help(self, help_cfg, cfg, args_parser, resolve)
+        finally:
+            del self.format_config_groups
+
+    lazy._lists_only_where_shown = True
+    Hydra.get_help = lazy
+
+
 def hydra_app(config_name: str, *, config_path: str | None = ..., command: str | None = None,
               requires: tuple[str, ...] = ()):
     """``hydra.main`` (version base 1.3, the configs of :data:`learn.config.CONF_DIR`) with the
@@ -212,6 +237,8 @@ def hydra_app(config_name: str, *, config_path: str | None = ..., command: str |
             name = command or os.path.basename(sys.argv[0] or "app")
             if requires and not any(a in _SHOW_FLAGS for a in sys.argv[1:]):
                 require(name, *requires)
+            if any(a in ("--help", "-h") for a in sys.argv[1:]):
+                _list_groups_only_where_shown()
             user_full = os.environ.get("HYDRA_FULL_ERROR") == "1"
             os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing and exit 1
             try:

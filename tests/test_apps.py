@@ -55,6 +55,13 @@ def test_help_follows_the_overrides_and_generate_lists_no_training_groups(capsys
     assert drives.returncode == 0 and "n_drives=100" in drives.stdout and "drive.duration_s=600.0" in drives.stdout
 
 
+def test_a_template_that_names_the_config_groups_still_lists_them(capsys, monkeypatch):
+    # conf/hydra/help's templates show no group list, so it is not made for them (learn/cli.py);
+    # Hydra's own template names both lists and gets them
+    out = in_process("train.py", "hydra/help=default", "--help", capsys=capsys, monkeypatch=monkeypatch).stdout
+    assert "== Configuration groups ==" in out and "model: cnn, cnn_nll, gbt, gpr, ridge, svr" in out
+
+
 @pytest.mark.parametrize("script, override, says", [
     ("predict.py", "foo=1", "Could not override 'foo': Key 'foo' is not in struct"),
     ("train.py", "model=nope", "available options in 'model': cnn, cnn_nll, gbt, gpr, ridge, svr"),
