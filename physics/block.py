@@ -15,7 +15,7 @@ from .bases import vertical_forces
 from .conforming import window_half_length
 from .contact import brush_stress, project_on_ring, unitire_shape
 from .coupled import solve_kinematic
-from .coupled_contact import solve_conforming
+from .coupled_contact import solve_conforming, start_halves
 from .footprint import A_MAX_OVER_R0, shape_factors, solve_contact_half_length
 from .ring import _dynamic_stiffness, _generalised_forces
 from .tread import radial_stiffness, shear_stiffness
@@ -51,9 +51,7 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
         a_win = window_scale * window_half_length(p, Fz, pressure, R0, nm)
         if np.any(a_win >= A_MAX_OVER_R0 * R0 * WINDOW_GROWTH):
             raise ValueError("load_N too high for this pressure: the contact would exceed 0.45 R0")
-        half = -(-(int(np.ceil(np.max(a_win) / p["R"] / h)) + 3) // 4) * 4
-        key = (-half * h, h, 2 * half + 1)
-        sol = solve_conforming(p, c, key, l_cur, R0, nm, 0.7 * a_win)
+        sol = solve_conforming(p, c, h, l_cur, R0, nm, 0.7 * a_win, start_halves(a_win, p["R"], h))
         key = sol["key"]
         a = 0.5 * (sol["x_le"] - sol["x_te"])
         if np.any(a[~sol["overflow"]] >= A_MAX_OVER_R0 * R0[~sol["overflow"]]):

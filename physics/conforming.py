@@ -207,25 +207,28 @@ def solve_vertical(grid, D, Fz, R0, k_t, a0):
     B, G = a0.shape[0], grid.x.size
     LU, piv, sig = newton_factors(B, A.shape[1])
     q = initial_pressure(grid, Fz, a0)
-    C = grid.vertical_forces(q) / D
-    _, W = grid.synthesise(C)
     mid = (G - 1) // 2
-    rho = (q[:, mid:mid + 1] / k_t - W[:, mid:mid + 1])[:, 0].copy()
     tol = VERTICAL_TOL * Fz[:, 0] / (2 * a0[:, 0])
-    one = np.ones(B)
-    q_w, g, slide = np.empty((B, G)), np.empty((B, G)), np.empty((B, G))
-    x_le, x_te, res, step, overflow = np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.zeros(B, bool)
+    rho, x_le, x_te, overflow = np.empty(B), np.empty(B), np.empty(B), np.zeros(B, bool)
     cols = [np.ascontiguousarray(v[:, 0]) for v in (Fz, R0, k_t)]
-    for _ in range(_VERTICAL_MAX_ITER):
-        conforming_step(VERTICAL, W, W, np.ascontiguousarray(C.real), np.ascontiguousarray(C.imag), q, rho, q_w,
-                        *cols, one, one, one.copy(), np.zeros(B, bool), one, one, one, one, one, np.arange(B), A, A_K,
-                        LU, piv, sig, grid.x, grid.sec,
-                        grid.dx, grid.R, grid.left, grid.t, grid.inv_S, grid.i4, grid.w4, INNER_GAIN, tol,
-                        INNER_MAX_VERTICAL, g, slide, x_le, x_te, overflow, res, step)
-        if np.all((res <= tol) | overflow):
-            return q, rho, A, A_K, LU, piv, sig, x_le, x_te, overflow
-        C = grid.vertical_forces(q) / D
+    act = np.arange(B)  # the traces still iterating: a finished one takes no further step
+    for it in range(_VERTICAL_MAX_ITER):
+        n = act.size
+        C = grid.vertical_forces(q[act]) / D[act]
         _, W = grid.synthesise(C)
+        if it == 0:
+            rho[:] = q[:, mid] / k_t[:, 0] - W[:, mid]
+        qa, rho_a, one = q[act], rho[act], np.ones(n)
+        q_w, g, slide = np.empty((n, G)), np.empty((n, G)), np.empty((n, G))
+        le, te, res, step, over = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n, bool)
+        conforming_step(VERTICAL, W, W, np.ascontiguousarray(C.real), np.ascontiguousarray(C.imag), qa, rho_a, q_w,
+                        *(v[act] for v in cols), one, one, one.copy(), np.zeros(n, bool), one, one, one, one, one, act,
+                        A, A_K, LU, piv, sig, grid.x, grid.sec, grid.dx, grid.R, grid.left, grid.t, grid.inv_S,
+                        grid.i4, grid.w4, INNER_GAIN, tol[act], INNER_MAX_VERTICAL, g, slide, le, te, over, res, step)
+        q[act], rho[act], x_le[act], x_te[act], overflow[act] = qa, rho_a, le, te, over
+        act = act[~((res <= tol[act]) | over)]
+        if act.size == 0:
+            return q, rho, A, A_K, LU, piv, sig, x_le, x_te, overflow
     raise RuntimeError("conforming contact: the Newton iteration did not converge")
 
 

@@ -38,7 +38,7 @@ from .tread import radial_stiffness, shear_stiffness
 
 FREE_ROLLING, SLIPPING, SLIP_ONLY, FORCE = 0, 1, 2, 4  # the modes of physics.kernels.conforming_step
 
-__all__ = ["solve_conforming"]
+__all__ = ["solve_conforming", "start_halves"]
 
 _STORED = ("mu", "slide", "q", "rho", "q_w", "x_le", "x_te", "overflow")
 #: Per-trace arrays that row restriction shares instead of copying (the kernel reads row ``rows[b]``).
@@ -57,7 +57,17 @@ _HALF_LADDER = tuple(sorted({-(-int(np.ceil(16 * 1.25**k)) // 4) * 4 for k in ra
 _FREE_LOOSE = 30.0
 
 
-def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
+def start_halves(a_win, R, h):
+    """Half point counts (B,) of each trace's start grid: its own window ``a_win`` [m] (B, 1) on the
+    load grid of step ``h`` [rad] (ring radius R [m]), rounded up to :data:`_HALF_LADDER`, so that
+    a trace's start does not depend on the other traces of the call."""
+    need = np.ceil(np.asarray(a_win / R, dtype=float)[:, 0] / h).astype(int) + 3
+    ladder = np.array(_HALF_LADDER)
+    half = ladder[np.minimum(np.searchsorted(ladder, need), ladder.size - 1)]
+    return np.maximum(half, -(-need // 4) * 4)
+
+
+def solve_conforming(p, c, h, l_cur, R0, nm, a_start, start_half):
     """Conforming contact and tread shear of one block.
 
     Parameters
@@ -65,15 +75,17 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
     p, c : dict
         Tyre parameters and operating-point columns (B, 1), as for
         :func:`physics.coupled.solve_kinematic`.
-    key : tuple
-        Uniform load grid (start, step, count) [rad], symmetric about phi = 0, leading edge first;
-        it must extend past the contact.
+    h : float
+        Step of the uniform load grid [rad].
     l_cur, R0 : ndarray (B, 1)
         Tread depth and unloaded outer radius [m].
     nm : int
         Number of modes N.
     a_start : ndarray (B, 1)
         Half-length of the parabolic start of the contact's Newton iteration [m].
+    start_half : ndarray (B,) of int
+        Each trace's start grid, ``start_half`` points either side of phi = 0 (:func:`start_halves`);
+        it must extend past the contact.
 
     Returns
     -------
@@ -87,56 +99,64 @@ def solve_conforming(p, c, key, l_cur, R0, nm, a_start):
         on narrower grids are zero beyond them, see _HALF_LADDER).
     """
     R = p["R"]
-    grid = contact_grid(key, R, nm)
     B, N1 = c["load_N"].shape[0], nm + 1
     D_of = dynamic_stiffness_of_speed(p, c["pressure_Pa"], np.arange(N1))
     V, R0v = _vec(c["speed_mps"], B), _vec(R0, B)
     k_t = _vec(radial_stiffness(p, l_cur), B)
     D0 = D_of((V / R0v)[:, None])
-    start = solve_vertical(grid, D0, c["load_N"], R0v[:, None], k_t[:, None], a_start)
-    ok = ~start[-1]
-    reach = np.maximum(start[-3], -start[-2])  # the start's farthest contact edge [m] (B,)
-    rows = np.flatnonzero(ok)
-    halves = _grid_half(reach[rows], grid.dx, key)  # each trace's grid, from its own start contact
-    out_half = halves.max() if rows.size else (key[2] - 1) // 2
+    # The vertical start, each trace on its own window's grid.
+    starts, ok, reach = [], np.zeros(B, bool), np.zeros(B)
+    for sh in np.unique(start_half):
+        srows, sh = np.flatnonzero(start_half == sh), int(sh)
+        skey = (-sh * h, h, 2 * sh + 1)
+        sgrid = contact_grid(skey, R, nm)
+        st = solve_vertical(sgrid, D0[srows], c["load_N"][srows], R0v[srows, None], k_t[srows, None], a_start[srows])
+        starts.append((srows, sh, sgrid, st))
+        ok[srows] = ~st[-1]
+        reach[srows] = np.maximum(st[-3], -st[-2])  # the start's farthest contact edge [m]
+    dx = starts[0][2].dx
+    halves = _grid_half(reach, dx, start_half)  # each trace's grid, from its own start contact
+    out_half = halves[ok].max() if ok.any() else int(start_half.max())
     G = 2 * out_half + 1
     out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, G)), "tau": np.zeros((B, G)),
            "slide": np.zeros((B, G)), "overflow": ~ok, "iterations": (0, 0),
-           "key": (-out_half * key[1], key[1], G)}
+           "key": (-out_half * h, h, G)}
     for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used", "slip_ratio"):
         out[k] = np.full((B, 1), np.nan)
-    for half in np.unique(halves):  # a contact that reached the grid's ends is solved again (block.py)
-        grp, half = rows[halves == half], int(half)
-        cut = (key[2] - 1) // 2 - half
-        sub_key = (-half * key[1], key[1], 2 * half + 1)
-        sub_grid = contact_grid(sub_key, R, nm) if cut else grid
-        if cut:
-            A, A_K = preconditioner(sub_grid, D0[grp])
-            factors = newton_factors(grp.size, A.shape[1])
-        else:
-            A, A_K, *factors = (v[grp] for v in start[2:7])
-        sub_start = [start[0][grp, cut:cut + sub_key[2]], start[1][grp], A, A_K, *factors, start[-3][grp],
-                     start[-2][grp]]
-        sub = _coupled(_rows(p, grp), {k: v[grp] for k, v in c.items()}, sub_grid,
-                       l_cur[grp] if np.ndim(l_cur) else l_cur, R0v[grp], D_of.take(grp), D0[grp], sub_start)
-        off = out_half - half
-        for k, v in sub.items():
-            if k == "iterations":
-                out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
-            elif k in ("q_z", "tau", "slide"):
-                out[k][grp, off:off + sub_key[2]] = v
-            elif k != "key":
-                out[k][grp] = v
+    for srows, sh, sgrid, start in starts:  # a contact that reached the grid's ends is solved again (block.py)
+        for half in np.unique(halves[srows][ok[srows]]):
+            local = np.flatnonzero(ok[srows] & (halves[srows] == half))
+            grp, half = srows[local], int(half)
+            cut = sh - half
+            sub_key = (-half * h, h, 2 * half + 1)
+            sub_grid = contact_grid(sub_key, R, nm) if cut else sgrid
+            if cut:
+                A, A_K = preconditioner(sub_grid, D0[grp])
+                factors = newton_factors(grp.size, A.shape[1])
+            else:
+                A, A_K, *factors = (v[local] for v in start[2:7])
+            sub_start = [start[0][local, cut:cut + sub_key[2]], start[1][local], A, A_K, *factors,
+                         start[-3][local], start[-2][local]]
+            sub = _coupled(_rows(p, grp), {k: v[grp] for k, v in c.items()}, sub_grid,
+                           l_cur[grp] if np.ndim(l_cur) else l_cur, R0v[grp], D_of.take(grp), D0[grp], sub_start)
+            off = out_half - half
+            for k, v in sub.items():
+                if k == "iterations":
+                    out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
+                elif k in ("q_z", "tau", "slide"):
+                    out[k][grp, off:off + sub_key[2]] = v
+                elif k != "key":
+                    out[k][grp] = v
     return out
 
 
-def _grid_half(reach, dx, key):
+def _grid_half(reach, dx, cap):
     """Half point counts (ints) of the ladder grids just past contacts reaching ``reach`` [m] (array),
-    at most the start's."""
+    at most the start's ``cap``."""
     need = np.ceil(_GRID_REACH * reach / dx).astype(int) + _GRID_MARGIN
     ladder = np.array(_HALF_LADDER)
     half = ladder[np.minimum(np.searchsorted(ladder, need), ladder.size - 1)]
-    return np.minimum(np.maximum(half, need), (key[2] - 1) // 2)
+    return np.minimum(np.maximum(half, need), cap)
 
 
 def _vec(v, B):
@@ -164,7 +184,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         Fz=Fz[:, 0].copy(), R0=R0v, k_t=k_t, k_x=k_x, z_t=z_t, lam=(arm / R)[:, None], V=V, A=A, A_K=A_K,
         LU=LU, piv=piv, sig=sig, q=q, rho=rho, q_w=q.copy(), x_le=x_le, x_te=x_te, overflow=np.zeros(B, bool),
         tol=(SHEAR_TOL * Fz[:, 0] / (2 * a * k_x))[:, None], tol_q=CONTACT_TOL * Fz[:, 0] / (2 * a),
-        mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0, first_step=np.ones(B, bool),
+        mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0.copy(), first_step=np.ones(B, bool),
         slide=np.zeros(q.shape), mu_s_used=_vec(p["mu_s"], B), mu_d=mu_d, kappa=kappa, stored=_STORED,
         rows=np.arange(B), shared=_SHARED, e_force=np.zeros(B), mu_free=np.ones(B),
     )
@@ -244,10 +264,14 @@ class _Maps:
         return out, ok
 
     def _refresh(self, r):
-        """D(Omega = V mu) again once mu has moved by D_REFRESH of itself (mu is an unknown)."""
-        if np.any(~(np.abs(r.mu - r.mu_D) <= D_REFRESH * r.mu)):
-            r.D = r.D_of((r.V * r.mu)[:, None])
-            r.mu_D = r.mu.copy()
+        """D(Omega = V mu) again for the traces whose mu has moved by D_REFRESH of itself (mu is an
+        unknown); per trace, so that a trace's D does not depend on the other traces of the call."""
+        moved = np.flatnonzero(~(np.abs(r.mu - r.mu_D) <= D_REFRESH * r.mu))
+        if moved.size:
+            r.D = r.D.copy()  # rows of another Rows may share it
+            r.D[moved] = r.D_of.take(moved)((r.V[moved] * r.mu[moved])[:, None])
+            r.mu_D = r.mu_D.copy()
+            r.mu_D[moved] = r.mu[moved]
             r.weights = None
 
     def free_rolling(self, r, e):

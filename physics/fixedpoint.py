@@ -15,8 +15,14 @@ from .shear import BristleField
 
 __all__ = ["Rows", "solve_stage", "anderson", "MAX_ITER"]
 
-MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (see solve_stage)
+MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (see solve_stage) ...
+#: ... unless its residual fell CONTRACTING-fold over the last _CHECK_EVERY steps: a slow contraction
+#: (large slip on a nearly worn tread, say), which goes on, checked again every _CHECK_EVERY
+#: steps, up to MAX_ITER_SLOW.
+MAX_ITER_SLOW, _CHECK_EVERY, CONTRACTING = 150, 10, 10.0
 _ROUNDING_ACCEPT = 30.0  # residual [tolerances] accepted after MAX_ITER: float32 rounding, not a cycle
+#: Per-trace arrays besides ``prob.stored`` that a trace which cycled hands on to its retry.
+_RETRY_STATE = ("first_step", "mu_D", "D")
 #: Static friction used where the fixed point cycles, as fractions of the way from mu_d to mu_s.
 _STATIC_FRICTION_STEPS = (0.9, 0.75, 0.5, 0.25, 0.0)
 
@@ -81,6 +87,7 @@ def solve_stage(step, prob, x, what, mu_d):
             sub.bristles = BristleField(sub.bristles.inside, bs, sub.bristles.bd)
         sub.mu_s_used = mu_s_new
         sub.first_step[:] = False
+        sub.weights = None  # from the D handed on
         sub_out, sub_it, sub_failed = anderson(step, sub, x[rows], what)
         ok = ~sub_failed
         out[rows[ok]] = sub_out[ok]
@@ -106,8 +113,8 @@ def anderson(step, prob, x, what):
     residual stops shrinking (mixing can cycle on the stick/slip switches) goes on with the plain
     iteration, a contraction where the stick/slip map is continuous. After MAX_ITER steps a
     trace whose residual is within _ROUNDING_ACCEPT tolerances is kept (float32 rounding of the
-    shear products); the others have cycled. Returns the g of every trace, the number of map
-    evaluations and the traces that cycled.
+    shear products), one whose residual still shrinks (CONTRACTING) goes on, and the others have
+    cycled. Returns the g of every trace, the number of map evaluations and the traces that cycled.
     """
     depth = getattr(prob, "depth", 1)
     if depth > 1:
@@ -119,8 +126,10 @@ def anderson(step, prob, x, what):
     f_prev = g_prev = r_prev = None
     plain = np.zeros(B, bool)
     finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
+    failed = np.zeros(B, bool)
+    mark = np.full(B, np.inf)  # the residual at the last check
     fallback = bool(getattr(prob, "plain_fallback", True))
-    for it in range(MAX_ITER):
+    for it in range(MAX_ITER_SLOW):
         g, row_ok = step(r, x)
         if f_prev is None:  # plain step; f = g - x kept for the next mixing
             f_prev, g_prev, r_prev = np.empty_like(g), g, np.zeros(B)
@@ -133,25 +142,32 @@ def anderson(step, prob, x, what):
             out[rows[new]] = g[new]
             prob.put(rows[new], r.take(new), prob.stored)
             finished |= new
-            if finished.all():
-                return out, it + 1, np.zeros(B, bool)
         x = x_new
         x[finished] = g[finished]
         g_prev, r_prev = g, res
+        n = it + 1
+        if n >= MAX_ITER - _CHECK_EVERY and (n - MAX_ITER) % _CHECK_EVERY == 0:
+            if n >= MAX_ITER:  # give up on what no longer contracts
+                stop = ~finished & ((res > mark / CONTRACTING) | (n == MAX_ITER_SLOW))
+                # still moving, but by less than _ROUNDING_ACCEPT tolerances: the float32 rounding
+                # of the shear products, not a cycle; the last map output is kept
+                floor = stop & (res <= _ROUNDING_ACCEPT)
+                out[rows[stop]] = g[stop]
+                prob.put(rows[floor], r.take(floor), prob.stored)
+                cycled = stop & ~floor  # their state goes back too: the retry starts from it, however
+                state = tuple(k for k in _RETRY_STATE if isinstance(getattr(prob, k, None), np.ndarray))
+                prob.put(rows[cycled], r.take(cycled), prob.stored + state)  # the rows were compacted
+                failed[rows[cycled]] = True
+                finished |= stop
+            mark = res.copy()
+        if finished.all():
+            return out, n, failed
         if finished.any() and (np.count_nonzero(finished) > 0.3 * finished.size or it >= 6):
             keep = ~finished
-            rows, r, x, f_prev, g_prev, r_prev, plain, finished = (
+            rows, r, x, f_prev, g_prev, r_prev, plain, finished, mark = (
                 rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
-                finished[keep])
-    # A trace still moving, but by less than _ROUNDING_ACCEPT tolerances, sits at the float32
-    # rounding of the shear products: its last map output is kept. Larger residuals cycle.
-    left = ~finished
-    floor = left & (r_prev <= _ROUNDING_ACCEPT)
-    out[rows[left]] = g_prev[left]
-    prob.put(rows[floor], r.take(floor), prob.stored)
-    failed = np.zeros(B, bool)
-    failed[rows[left & ~floor]] = True
-    return out, MAX_ITER, failed
+                finished[keep], mark[keep])
+    raise AssertionError("unreachable: every row stops by MAX_ITER_SLOW")
 
 
 @njit(cache=True)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from physics import PAPER_EXACT, OperatingCondition, TireParameters, simulate, simulate_batch
+from physics import PAPER_EXACT, OperatingCondition, TireParameters, simulate, simulate_batch, simulate_batch_at_force
 
 V40 = 40 / 3.6
 P210 = 2.1e5
@@ -255,3 +255,33 @@ def test_tire_parameters_validation(field, value, match):
 def test_simulate_rejects_bad_condition():
     with pytest.raises(ValueError, match="condition"):
         simulate(TireParameters(), {"load_N": 3800.0})
+
+
+def test_a_trace_does_not_depend_on_the_other_traces_of_the_call():
+    """Each trace's start grid, vertical Newton steps, D(Omega) refreshes and stick/slip retries are
+    its own: a trace solved alone equals the same trace among others (default model, given slip
+    and demanded F_x). The pair is a large slip on a nearly worn tread next to a loaded car's wheel:
+    with the block's common start window the first trace's fixed point wandered and the call
+    raised, while each converged alone."""
+    P = TireParameters()
+    rng = np.random.default_rng(11)
+    n = 120
+    c = dict(load_N=rng.uniform(1500, 7000, n), pressure_Pa=rng.uniform(1.7e5, 3.2e5, n),
+             speed_mps=rng.uniform(1, 45, n), wear_m=rng.uniform(0, 0.006, n))
+    slip = rng.uniform(-0.15, 0.15, n)
+    force = 0.5 * P.mu_d * c["load_N"] * np.sign(slip)
+    pick = [0, 7, 42, 99]
+    for solve, extra in ((simulate_batch, {"slip_ratio": slip}), (simulate_batch_at_force, {"Fx_N": force})):
+        kw = {**c, **extra}
+        many = solve(P, n_angles=256, **kw)
+        for i in pick:
+            one = solve(P, n_angles=256, **{k: v[i] for k, v in kw.items()})
+            assert np.max(np.abs(one.strain[0] - many.strain[i])) < 1e-10
+            assert abs(one.Fx_N[0] - many.Fx_N[i]) < 1e-4
+            assert abs(one.rolling_radius_m[0] - many.rolling_radius_m[i]) < 1e-9
+    pair = dict(load_N=[4964.21, 7514.85], pressure_Pa=[175810.0, 345266.0], speed_mps=[11.4759, 16.5413],
+                slip_ratio=[0.216199, 0.283795], wear_m=[0.00945337, 0.00337219])
+    both = simulate_batch(P, n_angles=256, **pair)
+    for i in range(2):
+        one = simulate_batch(P, n_angles=256, **{k: v[i] for k, v in pair.items()})
+        assert np.max(np.abs(one.strain[0] - both.strain[i])) < 1e-10
