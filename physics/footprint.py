@@ -50,7 +50,7 @@ _GAUSS_NODES = 16  # Gauss-Legendre nodes in u for the contact fixed point
 _TABLE_POINTS = 512  # influence-function table over 0 <= phi <= _TABLE_PHI_MAX
 _TABLE_PHI_MAX = 0.6  # rad; above any contact angle a / R allowed by A_MAX_OVER_R0
 A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any more
-_FIXED_POINT_TOL_M = 1e-8
+_FIXED_POINT_TOL_M = 1e-12  # per trace (each stops at its own): a to rounding, whatever the batch
 _FIXED_POINT_MAX_ITER = 60
 
 
@@ -184,14 +184,20 @@ def solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
         return np.minimum(R0 * (p["q_ra2"] * r + p["q_ra1"] * np.sqrt(r)), A_MAX_OVER_R0 * R0)
 
     a = contact_half_length(Fz / 2.0e5)  # start from a 200 kN/m tyre
+    done = np.zeros(np.shape(a), bool)  # a converged trace keeps its a: it does not depend on the others
     for _ in range(_FIXED_POINT_MAX_ITER):
         a_next = contact_half_length(deflection(a))
-        done = np.max(np.abs(a_next - a)) < _FIXED_POINT_TOL_M
-        a = a_next
-        if done:
+        new = ~done & (np.abs(a_next - a) < _FIXED_POINT_TOL_M)
+        a = np.where(done, a, a_next)
+        done |= new
+        if done.all():
             break
     else:
         raise RuntimeError("contact half-length fixed point did not converge")
-    if np.any(a >= A_MAX_OVER_R0 * R0 * (1 - 1e-9)):
-        raise ValueError("load_N too high for this pressure: the contact would exceed 0.45 R0")
+    bad = np.broadcast_to(a >= A_MAX_OVER_R0 * R0 * (1 - 1e-9), np.shape(Fz))
+    if np.any(bad):
+        i = np.flatnonzero(bad)[0]
+        at = np.ravel(Fz)[i], np.ravel(np.broadcast_to(pressure, np.shape(Fz)))[i]
+        raise ValueError(f"load_N too high for pressure_Pa: the contact would exceed {A_MAX_OVER_R0} times the outer "
+                         f"radius (load_N={at[0]:g}, pressure_Pa={at[1]:g}); lower the load or raise the pressure")
     return a

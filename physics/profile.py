@@ -58,14 +58,13 @@ def footprint_profile(params: TireParameters, load_N, pressure_Pa, speed_mps, sl
     >>> bool(f.gap_m[f.pressure_N_m > 0].max() < 1e-4 * f.deflection_m)
     True
     """
-    from .simulate import _prepare
+    from .simulate import _check_load_grid, _prepare
 
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, 2 * params.n_modes + 2,
                        per_trace)
     if B != 1:
         raise ValueError("footprint_profile takes one operating point: scalar inputs only")
-    if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
-        raise ValueError(f"load_grid must be an integer >= 256, got {load_grid!r}")
+    _check_load_grid(load_grid, c, p)
     scale = 1.0
     while True:
         sol = solve_block(p, c, params.n_modes, load_grid, scale)

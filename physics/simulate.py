@@ -132,6 +132,8 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
         named["Fx_N"] = Fx_N
     arrays = {}
     for name, value in named.items():
+        if np.asarray(value).dtype == bool:
+            raise ValueError(f"{name} must be a number, got a boolean")
         arr = np.asarray(value, dtype=float)
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be finite")
@@ -157,7 +159,15 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
     need("slip_ratio", np.abs(cols["slip_ratio"]) < 1, "(-1, 1)")
     p = {f.name: getattr(params, f.name) for f in fields(params) if f.name != "n_modes"}
     p.update({k: cols[k] for k in overrides if k in PER_TRACE_FIELDS})
+    if np.ndim(p["R"]) == 2 and np.all(p["R"] == p["R"][0, 0]):  # one ring: one contact grid
+        p["R"] = float(p["R"][0, 0])
     check_parameter_values(p)
+    # Eq. 47's k_1 = k_v + k_w - 2 rho A Omega^2 must stay positive: Omega = V (1 + kappa) / R_e
+    # below sqrt((k_v + k_w) / (2 rho A)), bounded here with R_e >= R.
+    omega_max = np.sqrt((p["k_v"] + p["k_w"]) / (2 * p["rho"] * p["b"] * p["h"]))
+    v_max = omega_max * p["R"] / (1 + np.abs(cols["slip_ratio"]))
+    need("speed_mps", cols["speed_mps"] < v_max, f"[0, {np.min(v_max):.4g}) m/s (the ring's critical speed "
+         "sqrt((k_v + k_w) / (2 rho b h)) R / (1 + |slip_ratio|))")
     l_new = np.broadcast_to(np.asarray(p["l"], dtype=float), (B, 1))
     need("wear_m", (cols["wear_m"] >= 0) & (cols["wear_m"] < l_new), "[0, l) with l the new tread thickness")
     if Fx_N is not None:  # below full sliding, F_x(kappa) has a root on its rising branch
@@ -227,7 +237,7 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     307.8
     """
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, per_trace)
-    _check_load_grid(load_grid)
+    _check_load_grid(load_grid, c, p)
     return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
 
 
@@ -258,13 +268,23 @@ def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_m
         raise ValueError("simulate_batch_at_force needs params.tread_shear='kinematic' (with the slip-only brush "
                          "F_x(kappa) is explicit: invert it, or use simulate_batch)")
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, 0.0, wear_m, n_angles, per_trace, Fx_N=Fx_N)
-    _check_load_grid(load_grid)
+    _check_load_grid(load_grid, c, p)
     return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
 
 
-def _check_load_grid(load_grid):
+#: A prescribed contact spans at least this many load-grid steps (its load integrates to within 1 %).
+MIN_CONTACT_STEPS = 8
+
+
+def _check_load_grid(load_grid, c, p):
     if isinstance(load_grid, bool) or not isinstance(load_grid, (int, np.integer)) or load_grid < 256:
         raise ValueError(f"load_grid must be an integer >= 256, got {load_grid!r}")
+    if "contact_half_length_m" in c:
+        a_min = MIN_CONTACT_STEPS * 2 * np.pi / load_grid * p["R"]
+        if np.any(c["contact_half_length_m"] < a_min):
+            raise ValueError(f"contact_half_length_m must be >= {MIN_CONTACT_STEPS} load-grid steps, "
+                             f"{np.min(a_min):.4g} m at load_grid={load_grid} (raise load_grid for a shorter "
+                             f"contact), got {np.min(c['contact_half_length_m']):g}")
 
 
 def _simulate_columns(nm, B, c, p, n_angles, load_grid):
@@ -281,6 +301,9 @@ def _simulate_columns(nm, B, c, p, n_angles, load_grid):
     def _solve_rows(idx, window_scale):
         """Solve traces idx; a conforming contact that reached its grid's ends again on a wider grid."""
         cb, pb = rows(idx)
+        if np.ndim(pb["R"]) == 2 and p["contact"] == "conforming":  # a block of one ring (see below)
+            assert np.all(pb["R"] == pb["R"][0, 0])
+            pb["R"] = float(pb["R"][0, 0])
         spectra[idx], diag, overflow = _simulate_block(pb, cb, nm, load_grid, window_scale)
         for k, v in diag.items():
             out[k][idx] = v
@@ -289,10 +312,16 @@ def _simulate_columns(nm, B, c, p, n_angles, load_grid):
 
     blocks = [slice(s, min(s + _BLOCK, B)) for s in range(0, B, _BLOCK)]
     with _THREADPOOLS.limit(limits=1, user_api="blas"):
-        if p["tread_shear"] == "slip_only" and p["contact"] == "prescribed" or B <= _BLOCK:
+        rings = p["contact"] == "conforming" and np.ndim(p["R"]) == 2
+        if p["tread_shear"] == "slip_only" and p["contact"] == "prescribed" or B <= _BLOCK and not rings:
             order = None
         elif p["contact"] == "conforming":
             order = np.argsort(contact_window(p, c, nm)[:, 0], kind="stable")  # similar grids per block
+            if rings:  # the contact grid is one ring's: blocks of one ring radius each
+                order = order[np.argsort(p["R"][order, 0], kind="stable")]
+                cuts = np.flatnonzero(np.diff(p["R"][order, 0])) + 1
+                starts = np.unique(np.concatenate([cuts, np.arange(0, B, _BLOCK)]))
+                blocks = [slice(a, b) for a, b in zip(starts, [*starts[1:], B])]
         else:
             # The coupled solve works on the block's common contact grid: blocks of similar
             # contact length keep that grid short. Same numbers as unsorted, to rounding.
@@ -349,8 +378,10 @@ def simulate(params: TireParameters, condition: OperatingCondition | dict, **kwa
             raise ValueError(f"condition: {err}") from None
     if not isinstance(condition, OperatingCondition):
         raise ValueError("condition must be an OperatingCondition or a dict of its fields")
-    r = simulate_batch(params, condition.load_N, condition.pressure_Pa, condition.speed_mps,
-                       condition.slip_ratio, condition.wear_m, **kwargs)
+    values = (condition.load_N, condition.pressure_Pa, condition.speed_mps, condition.slip_ratio, condition.wear_m)
+    if any(np.size(v) != 1 for v in (*values, *kwargs.values())):
+        raise ValueError("simulate takes one operating point, scalars only: use simulate_batch for arrays")
+    r = simulate_batch(params, *values, **kwargs)
     return SimulationResult(
         phi=r.phi,
         strain=r.strain[0],

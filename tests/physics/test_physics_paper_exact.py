@@ -62,7 +62,9 @@ def test_paper_exact_variant_equals_the_previous_model(stored):
     r1 = simulate_batch(p, **cond, **per)
     r2 = simulate_batch(p, **cond, contact_half_length_m=a2, n_angles=256, load_grid=4096)
     assert p == PAPER_EXACT
-    for tag, r in (("r1", r1), ("r2", r2)):
+    # r1 solves its contact length: the stored solve's fixed point stopped within 1e-8 m of it
+    # (measured 4e-10 m: 5e-9 of a), today's converges each trace to 1e-12 m
+    for tag, r, rtol in (("r1", r1, 2e-8), ("r2", r2, 1e-9)):
         assert_allclose(r.strain, stored[f"{tag}_strain"], rtol=0, atol=1e-9)
         for f in FIELDS[1:]:
-            assert_allclose(getattr(r, f), stored[f"{tag}_{f}"], rtol=1e-9, atol=1e-12)
+            assert_allclose(getattr(r, f), stored[f"{tag}_{f}"], rtol=rtol, atol=1e-12)

@@ -226,6 +226,9 @@ def test_modes_converge_for_paper_case():
         (dict(load_N=60000.0), "load_N"),
         (dict(unitire_n=0.8), "unitire_n"),
         (dict(footprint_centre_ratio=3.0), "footprint_centre_ratio"),
+        (dict(speed_mps=np.array([10.0, 200.0])), r"speed_mps must lie in \[0, 15\d\.\d\) m/s \(the ring's critical"),
+        (dict(load_N=True), "load_N must be a number, got a boolean"),
+        (dict(load_N=np.array([3000.0, 60000.0])), r"load_N too high for pressure_Pa.*=60000, pressure_Pa=210000"),
     ],
 )
 def test_simulate_batch_rejects_bad_input(kwargs, match):
@@ -255,6 +258,25 @@ def test_tire_parameters_validation(field, value, match):
 def test_simulate_rejects_bad_condition():
     with pytest.raises(ValueError, match="condition"):
         simulate(TireParameters(), {"load_N": 3800.0})
+    with pytest.raises(ValueError, match="one operating point"):  # not the first of many, silently
+        simulate(TireParameters(), OperatingCondition([3800.0, 3000.0], P210, V40, 0.0, 0.0))
+
+
+def test_below_the_critical_speed_the_ring_rolls():
+    """Eq. 47's k_1 = k_v + k_w - 2 rho A Omega^2: the speed bound is the first in-plane mode's."""
+    P = TireParameters()
+    v_crit = np.sqrt((P.k_v + P.k_w) / (2 * P.rho * P.b * P.h)) * P.R
+    r = simulate_batch(P, 3800.0, P210, 0.98 * v_crit, 0.0, 0.0, n_angles=256)
+    assert np.all(np.isfinite(r.strain)) and P.R < r.rolling_radius_m[0] < P.R + P.h / 2 + P.l
+
+
+def test_a_prescribed_contact_spans_enough_load_grid_steps():
+    """A contact of a few grid steps integrates to the wrong load (2.6 % off at 4 steps, 33 % at one):
+    refused below 8 steps, with the load_grid that would allow it."""
+    step = 2 * np.pi / 2048 * PAPER_EXACT.R
+    with pytest.raises(ValueError, match="contact_half_length_m must be >= 8 load-grid steps"):
+        simulate_batch(PAPER_EXACT, 3800.0, P210, V40, 0.0, 0.0, contact_half_length_m=4 * step)
+    simulate_batch(PAPER_EXACT, 3800.0, P210, V40, 0.0, 0.0, contact_half_length_m=4 * step, load_grid=4096)
 
 
 def test_a_trace_does_not_depend_on_the_other_traces_of_the_call():
@@ -285,3 +307,26 @@ def test_a_trace_does_not_depend_on_the_other_traces_of_the_call():
     for i in range(2):
         one = simulate_batch(P, n_angles=256, **{k: v[i] for k, v in pair.items()})
         assert np.max(np.abs(one.strain[0] - both.strain[i])) < 1e-10
+
+
+def test_a_per_trace_ring_radius_with_the_conforming_contact():
+    """R per trace: the conforming contact's grid is one ring's, so each ring radius gets its own
+    blocks; every trace equals the call with that tyre (and footprint_profile takes an R too)."""
+    P = TireParameters()
+    R = np.array([0.3023, 0.31, 0.3023, 0.295])
+    load = np.array([3800.0, 3800.0, 5000.0, 2500.0])
+    mixed = simulate_batch(P, load, P210, V40, 0.02, 0.001, n_angles=256, R=R)
+    for i in range(R.size):
+        alone = simulate_batch(P.replace(R=R[i]), load[i], P210, V40, 0.02, 0.001, n_angles=256)
+        assert np.max(np.abs(mixed.strain[i] - alone.strain[0])) < 1e-12
+        assert mixed.Fx_N[i] == pytest.approx(alone.Fx_N[0], abs=1e-6)
+    assert len({round(f, 3) for f in mixed.Fx_N[:2]}) == 2  # the ring radius acts
+    profile = physics_footprint(P, R=0.31)
+    assert profile.contact_half_length_m == pytest.approx(
+        physics_footprint(P.replace(R=0.31)).contact_half_length_m, rel=1e-12)
+
+
+def physics_footprint(params, **per_trace):
+    from physics import footprint_profile
+
+    return footprint_profile(params, 3800.0, P210, V40, 0.0, 0.0, **per_trace)
