@@ -361,18 +361,10 @@ def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, f
             sum_xi += xi
             sum_P += P[j]
             lever += x[j] * qb
-        if mode == SLIP_ONLY:  # Eq. 23 on this contact: adhesion from the leading edge, then sliding
-            sliding = False
-            sgn = 1.0 if kappa[b] > 0 else -1.0
-            for j in range(j0, j1 + 1):
-                ea = kappa[b] * (xl - x[j])
-                if not sliding and abs(ea) > bs[j]:
-                    sliding = True
-                if sliding:
-                    g[b, j] = sgn * bd[j]
-                    slide[b, j] = 1.0
-                else:
-                    g[b, j] = ea
+        if mode == SLIP_ONLY:  # Eq. 23's adhesion kappa xi from the leading edge, Sec. 6.3's stick/slip:
+            for j in range(j0, j1 + 1):  # on a saddle pressure a bristle sticks again where the
+                E[j] = kappa[b] * (xl - x[j])  # bound outgrows it (convex: the paper's rule)
+            stick_slip(E, P, bs, bd, j0, j1, g[b], dedmu, slide[b])
             continue
         target = 0.0
         if mode == FREE_ROLLING:  # zero wheel torque: F_x = -sum x q dx / (R0 - rho)

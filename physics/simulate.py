@@ -200,7 +200,8 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     pressure_Pa : array_like
         Inflation pressure [Pa], > 0.
     speed_mps : array_like
-        Forward speed [m/s], >= 0.
+        Forward speed [m/s], >= 0 and below the ring's critical speed sqrt((k_v + k_w) /
+        (2 rho b h)) R / (1 + |slip_ratio|) (151.7 m/s free rolling, default tyre).
     slip_ratio : array_like
         Slip ratio kappa = (Omega R_e - V) / V [-], |kappa| < 1, > 0 driving, < 0 braking;
         with the kinematic tread shear R_e is the free-rolling radius, so 0 is free rolling.

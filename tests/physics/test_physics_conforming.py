@@ -298,3 +298,21 @@ def test_tolerances_keep_the_trace_within_1e8_of_a_tighter_solve(monkeypatch):
     tight = simulate_batch(P, *cond)
     assert np.abs(base.strain - tight.strain).max() < 1e-8
     assert np.abs(base.rolling_radius_m - tight.rolling_radius_m).max() < 1e-8
+
+
+def test_slip_only_brush_on_a_saddle_pressure_sticks_again_and_converges():
+    """The paper's rule (adhesion from the leading edge, then sliding to the trailing edge) is Sec.
+    6.3's stick/slip on a convex pressure; on the saddle pressure of a heavy load a bristle that
+    slid at the centre dip sticks again where the bound outgrows it. With the paper's rule these
+    operating points had no fixed point (the call raised; 10 % of the dataset's ranges)."""
+    p = TireParameters(tread_shear="slip_only")
+    heavy = dict(load_N=np.array([6717.6, 6789.1, 6834.6]), pressure_Pa=np.array([2.608e5, 1.916e5, 1.962e5]),
+                 speed_mps=np.array([13.35, 14.60, 8.21]), slip_ratio=np.array([0.0721, 0.0416, 0.0538]),
+                 wear_m=np.array([0.0053, 0.0042, 0.0031]))
+    r = simulate_batch(p, n_angles=256, **heavy)
+    assert np.all(np.isfinite(r.strain)) and np.all((0 < r.Fx_N) & (r.Fx_N < p.mu_d * heavy["load_N"]))
+    sol, _ = block(p, load_N=3800.0, pressure_Pa=P210, slip_ratio=0.02)  # convex: one slide to the end
+    inside = sol["q_z"][0] > 0
+    sliding = sol["sliding"][0][inside] > 0
+    onset = np.argmax(sliding)
+    assert sliding.any() and np.all(sliding[onset + 1:])
