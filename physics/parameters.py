@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 __all__ = ["TireParameters", "PAPER_205_55R16", "PAPER_EXACT", "PER_TRACE_FIELDS", "CONFIG_KEYS",
@@ -159,13 +161,15 @@ class TireParameters:
                     raise ValueError(f"TireParameters.{f.name} must be one of {_CHOICES[f.name]}, got {value!r}")
                 continue
             if f.name == "n_modes":
-                if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= 2000:
+                if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 2 <= value <= 2000:
                     raise ValueError(
                         f"TireParameters.n_modes must be an integer in [2, 2000], got {value!r}"
                     )
+                object.__setattr__(self, f.name, int(value))  # numpy integers too, stored as int
                 continue
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
                 raise ValueError(f"TireParameters.{f.name} must be a finite number, got {value!r}")
+            object.__setattr__(self, f.name, float(value))  # numpy scalars too, stored as float
         check_parameter_values({f.name: getattr(self, f.name) for f in fields(self)}, "TireParameters.")
 
     @property
@@ -297,6 +301,8 @@ def tire_from_config(section, where: str = "tire") -> TireParameters:
     ``name`` is an optional label; a missing key keeps the default. Raises ``ValueError``
     naming the configuration key (``tire.zeta must lie in ...``) for an unknown key or a bad value.
     """
+    if not isinstance(section, Mapping):
+        raise ValueError(f"{where} must be a mapping of the keys {sorted(CONFIG_KEYS)}, got {section!r}")
     unknown = sorted(set(section) - set(CONFIG_KEYS) - {"name"})
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(CONFIG_KEYS)}")

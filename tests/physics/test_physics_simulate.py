@@ -248,11 +248,22 @@ def test_simulate_batch_rejects_bad_input(kwargs, match):
         ("footprint", "round", "footprint"), ("tread_shear", "viscous", "tread_shear"),
         ("unitire_n", 0.7, "unitire_n"), ("unitire_skew", 0.21, "unitire_skew"),
         ("footprint_centre_ratio", 0.2, "footprint_centre_ratio"),
+        ("zeta", True, "zeta must be a finite number"), ("n_modes", True, "n_modes"),
     ],
 )
 def test_tire_parameters_validation(field, value, match):
     with pytest.raises(ValueError, match=match):
         TireParameters(**{field: value})
+
+
+def test_tire_parameters_take_numpy_scalars_as_plain_numbers():
+    p = TireParameters(zeta=np.float32(0.05), n_modes=np.int64(40), k_x=np.float64(9e6))
+    assert type(p.zeta) is float and type(p.n_modes) is int and p == TireParameters(
+        zeta=float(np.float32(0.05)), n_modes=40, k_x=9e6)
+    from physics import tire_from_config
+
+    with pytest.raises(ValueError, match="tire must be a mapping"):
+        tire_from_config(None)
 
 
 def test_simulate_rejects_bad_condition():
