@@ -23,13 +23,15 @@ import pandas as pd
 from ..models.drive import physical_interval
 from .card import card_path, read_card
 from .inputs import resample_traces
-from .sources import PredictInputError
+from .sources import PredictInputError, read_columns
 
-__all__ = ["DRIVE_COLUMNS", "is_drive_model", "read_drive_ids", "predict_drives"]
+__all__ = ["DRIVE_COLUMNS", "ID_DTYPES", "is_drive_model", "check_ids", "read_drive_ids", "predict_drives"]
 
 #: Columns of the per-drive output, in order.
 DRIVE_COLUMNS = ("drive_id", "tread_depth_mm", "tread_depth_lo_mm", "tread_depth_hi_mm", "n_traces",
                  "tread_depth_std_mm", "estimator", "in_range", "gaussian_mean_mm")
+#: What an id array (``drive_id``, ``tyre_id``) must hold.
+ID_DTYPES = "integers, floats or strings (numpy dtype int, float or str)"
 
 
 def is_drive_model(path) -> bool:
@@ -39,26 +41,38 @@ def is_drive_model(path) -> bool:
         return False
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    try:  # the first reader of the model: a broken file is the user's, named like load_model does
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own types (InvalidProtobuf, Fail, ...)
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise PredictInputError(f"model={str(path)!r} could not be loaded as .onnx: {type(exc).__name__}: "
+                                f"{first}") from None
     return tuple(o.name for o in sess.get_outputs())[:2] == ("tread_depth_mm", "tread_depth_std_mm")
+
+
+def check_ids(key: str, ids, n_traces: int) -> np.ndarray:
+    """Refuse an id array of another shape or dtype, or with a missing (NaN, inf) id: its traces would
+    match no drive (NaN != NaN) and be dropped silently."""
+    ids = np.asarray(ids)
+    if ids.shape != (n_traces,):
+        raise PredictInputError(f"{key} must have shape ({n_traces},) (one per trace), got {ids.shape}")
+    if ids.dtype.kind not in "iufUSO":
+        raise PredictInputError(f"{key} must hold {ID_DTYPES}, got dtype {ids.dtype}")
+    bad = ~np.isfinite(ids) if ids.dtype.kind == "f" else pd.isna(ids) if ids.dtype.kind == "O" else None
+    if bad is not None and bad.any():
+        rows = np.flatnonzero(bad)
+        raise PredictInputError(f"{key} has {len(rows)} missing or non-finite value(s) (NaN, inf) in trace(s) "
+                                f"{rows[:10].tolist()}{' ...' if len(rows) > 10 else ''}; every trace needs its {key}")
+    return ids
 
 
 def read_drive_ids(path, n_traces: int) -> np.ndarray:
     """The ``drive_id`` of each trace of an input file; PredictInputError when absent or wrong."""
-    path = Path(path)
-    if path.suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            ids = z["drive_id"] if "drive_id" in z.files else None
-    else:
-        frame = pd.read_csv(path) if path.suffix == ".csv" else pd.read_parquet(path)
-        ids = frame["drive_id"].to_numpy() if "drive_id" in frame.columns else None
+    ids = read_columns(path, {"drive_id": ID_DTYPES}).get("drive_id")
     if ids is None:
         raise PredictInputError(f"input={str(path)!r}: a drive model needs a 'drive_id' per trace "
                                 "(an .npz array or a table column)")
-    ids = np.asarray(ids)
-    if ids.shape != (n_traces,):
-        raise PredictInputError(f"drive_id must have shape ({n_traces},) (one per trace), got {ids.shape}")
-    return ids
+    return check_ids("drive_id", ids, n_traces)
 
 
 def _card(path) -> dict:

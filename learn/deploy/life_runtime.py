@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 
 from ..models.tracker import TyreTracker, limit_columns
-from .drive_runtime import predict_drives
-from .sources import PredictInputError
+from .drive_runtime import ID_DTYPES, check_ids, predict_drives
+from .sources import PredictInputError, read_columns
 
 __all__ = ["LIFE_COLUMNS", "read_life_columns", "per_drive_inputs", "predict_life"]
 
@@ -31,17 +31,13 @@ LIFE_COLUMNS = ("tyre_id", "drive_id", "odometer_km", "tread_depth_mm", "tread_d
 def read_life_columns(path, n_traces: int) -> dict:
     """``tyre_id``, ``odometer_km`` (required) and ``installed_depth_mm`` (optional, NaN = new) per trace."""
     path = Path(path)
-    if path.suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            cols = {k: z[k] for k in ("tyre_id", "odometer_km", "installed_depth_mm") if k in z.files}
-    else:
-        frame = pd.read_csv(path) if path.suffix == ".csv" else pd.read_parquet(path)
-        cols = {k: frame[k].to_numpy() for k in ("tyre_id", "odometer_km", "installed_depth_mm") if k in frame}
+    cols = read_columns(path, {"tyre_id": ID_DTYPES, "odometer_km": "numbers [km] (numpy dtype int or float)",
+                               "installed_depth_mm": "numbers [mm] (numpy dtype float, NaN for a new tyre)"})
     for k in ("tyre_id", "odometer_km"):
         if k not in cols:
             raise PredictInputError(f"input={str(path)!r}: tracking needs a {k!r} per trace (an .npz array or a "
                                     "table column) besides drive_id")
-    out = {}
+    out = {"tyre_id": check_ids("tyre_id", cols.pop("tyre_id"), n_traces)}
     for k, v in cols.items():
         v = np.asarray(v)
         if v.shape != (n_traces,):

@@ -95,30 +95,22 @@ class PredictConfig:
         from .runtime import MODEL_SUFFIXES
 
         self.frontend_settings = FrontEndSettings.from_config(self.frontend)
-        self._check_tracker()
-
-        model, out, inp = Path(self.model), Path(self.output), Path(self.input)
+        model = Path(self.model)
         if not model.is_file() or model.suffix not in MODEL_SUFFIXES:
             raise ConfigError(f"model={self.model!r} must be an existing {'/'.join(MODEL_SUFFIXES)} file")
-        if out.suffix != ".csv":
-            raise ConfigError(f"output={self.output!r} must end in .csv")
-        if out.is_dir():
-            raise ConfigError(f"output={self.output!r} is an existing directory; give a file path ending in .csv")
-        if out.resolve() == inp.resolve() or (out.exists() and inp.exists() and os.path.samefile(out, inp)):
-            raise ConfigError(f"output={self.output!r} is the input file {self.input!r}; the input is never "
-                              "overwritten: choose another output path")
-        if out.resolve() == model.resolve():
-            raise ConfigError(f"output={self.output!r} is the model file; choose another output path")
-        parent = out.resolve().parent
-        if not parent.is_dir():
-            raise ConfigError(f"output={self.output!r}: directory {str(out.parent)!r} does not exist")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise ConfigError(f"output={self.output!r}: directory {str(parent)!r} is not writable")
-        if out.exists() and not os.access(out, os.W_OK):
-            raise ConfigError(f"output={self.output!r} exists and is read-only")
+        self._check_tracker()
+        _writable("output", self.output, ".csv")
+        _not_read("output", self.output, self._reads())
         integer(self.min_angles, "min_angles", 16)
         integer(self.batch_size, "batch_size", 1, 1 << 22)
 
+    def _reads(self) -> dict:
+        """The files the run reads, by key: never a path it writes."""
+        from .card import card_path
+
+        reads = {"input": self.input, "model": self.model, "model card": str(card_path(self.model)),
+                 "tracker": self.tracker, "state_in": self.state_in}
+        return {k: v for k, v in reads.items() if v is not None}
 
     def _check_tracker(self) -> None:
         if self.tracker is None:
@@ -132,17 +124,37 @@ class PredictConfig:
         if self.state_in is not None and not Path(self.state_in).is_file():
             raise ConfigError(f"state_in={self.state_in!r} does not exist (a state_out of an earlier run)")
         if self.state_out is not None:
-            out = Path(self.state_out)
-            if out.suffix != ".json":
-                raise ConfigError(f"state_out={self.state_out!r} must end in .json")
-            if not out.resolve().parent.is_dir():
-                raise ConfigError(f"state_out={self.state_out!r}: directory {str(out.parent)!r} does not exist")
-            taken = {"input": self.input, "output": self.output, "model": self.model, "tracker": self.tracker,
-                     "state_in": self.state_in}
-            for key, other in taken.items():
-                if other is not None and out.resolve() == Path(other).resolve():
-                    raise ConfigError(f"state_out={self.state_out!r} is the {key} file; an input is never "
-                                      "overwritten: choose another path")
+            _writable("state_out", self.state_out, ".json")
+            _not_read("state_out", self.state_out, {**self._reads(), "output": self.output})
+
+
+def _same(a: Path, b: Path) -> bool:
+    """One file under two names (the same path, or a hard or symbolic link)."""
+    return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+
+
+def _not_read(key: str, value: str, reads: dict) -> None:
+    """Refuse an output path ``value`` that is one of the files the run reads (``reads``: key -> path)."""
+    for other, path in reads.items():
+        if _same(Path(value), Path(path)):
+            raise ConfigError(f"{key}={value!r} is the {other} file {str(path)!r}; an input is never "
+                              f"overwritten: choose another {key} path")
+
+
+def _writable(key: str, value: str, suffix: str) -> None:
+    """Refuse an output path that cannot be written, before any work (not after the predictions)."""
+    out = Path(value)
+    if out.suffix != suffix:
+        raise ConfigError(f"{key}={value!r} must end in {suffix}")
+    if out.is_dir():
+        raise ConfigError(f"{key}={value!r} is an existing directory; give a file path ending in {suffix}")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise ConfigError(f"{key}={value!r}: directory {str(out.parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{key}={value!r}: directory {str(parent)!r} is not writable")
+    if out.exists() and not os.access(out, os.W_OK):
+        raise ConfigError(f"{key}={value!r} exists and is read-only")
 
 
 ConfigStore.instance().store(name="export_schema", node=ExportConfig)

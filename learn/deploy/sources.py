@@ -12,6 +12,7 @@ A Fortran-ordered ``strain`` array (rare: ``np.asfortranarray`` before saving) i
 from __future__ import annotations
 
 import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,12 +22,14 @@ import pandas as pd
 from ..config import UserError
 from ..targets import KNOWN_INPUTS, TARGETS
 
-__all__ = ["PredictInputError", "InputSource", "open_inputs", "strain_columns", "INPUT_SUFFIXES"]
+__all__ = ["PredictInputError", "InputSource", "open_inputs", "read_columns", "strain_columns", "INPUT_SUFFIXES"]
 
 INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
 
 _PER_TRACE = ("strain", *KNOWN_INPUTS, *TARGETS)  # arrays read batch by batch
 _NPY_MAGIC = b"\x93NUMPY"
+#: What a corrupted member raises while it is read (zlib.error: bad deflated data).
+_CORRUPT = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
 
 
 class PredictInputError(UserError, ValueError):
@@ -35,6 +38,10 @@ class PredictInputError(UserError, ValueError):
 
 def _bad(msg):
     raise PredictInputError(msg)
+
+
+def _name(exc) -> str:
+    return "zlib.error" if isinstance(exc, zlib.error) else type(exc).__name__
 
 
 def _ranges(prefix: str, numbers: list[int]) -> str:
@@ -114,18 +121,20 @@ class _Npz(InputSource):
                 self.headers[key] = self._header(key)
         self._check_layout()
 
-    def _header(self, key):
+    def _header(self, key, expected: str = "numeric (dtype float or int): numeric arrays never hold objects"):
         try:
             with self._zip.open(self.members[key]) as f:
                 version = np.lib.format.read_magic(f)
                 read = np.lib.format.read_array_header_2_0 if version[0] >= 2 else np.lib.format.read_array_header_1_0
                 shape, fortran, dtype = read(f)
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError, SyntaxError) as exc:
+        except _CORRUPT as exc:
+            _bad(f"{self.source}: array {key!r} cannot be read ({_name(exc)}: {exc}); truncated or corrupted archive")
+        except (ValueError, SyntaxError) as exc:
             _bad(f"{self.source} is not an .npz archive of numeric arrays (array {key!r}: "
                  f"{type(exc).__name__}: {exc})")
         if dtype.hasobject:
-            _bad(f"{self.source} is not an .npz archive of numeric arrays: {key!r} holds Python objects "
-                 "(never unpickled)")
+            _bad(f"{self.source}: array {key!r} holds Python objects (dtype object, never unpickled); it must be "
+                 f"{expected}")
         return shape, fortran, dtype
 
     def _check_layout(self):
@@ -151,9 +160,17 @@ class _Npz(InputSource):
         try:
             with self._zip.open(self.members[key]) as f:
                 return np.lib.format.read_array(f, allow_pickle=False)
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-            _bad(f"{self.source}: array {key!r} cannot be read ({type(exc).__name__}: {exc}); truncated or "
+        except (*_CORRUPT, ValueError) as exc:
+            _bad(f"{self.source}: array {key!r} cannot be read ({_name(exc)}: {exc}); truncated or "
                  "corrupted archive")
+
+    def array(self, key, expected: str):
+        """The whole array ``key`` (None when absent); Python objects are refused, naming ``expected``."""
+        if key not in self.found:
+            return None
+        self.members.setdefault(key, f"{key}.npy")
+        self._header(key, expected)
+        return self._whole(key)
 
     def batches(self, size: int):
         n = self.n_traces
@@ -176,9 +193,9 @@ class _Npz(InputSource):
                     nbytes = rows * int(np.prod(tail, dtype=np.int64)) * dtype.itemsize
                     try:
                         buf = f.read(nbytes)
-                    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+                    except _CORRUPT as exc:
                         _bad(f"{self.source}: array {key!r} cannot be read after trace {start} "
-                             f"({type(exc).__name__}: {exc}); the archive is corrupted")
+                             f"({_name(exc)}: {exc}); the archive is corrupted")
                     if len(buf) != nbytes:
                         got = start + len(buf) // max(1, nbytes // rows)
                         _bad(f"{self.source}: array {key!r} ends after {got} of {n} traces (truncated)")
@@ -241,6 +258,17 @@ class _Table(InputSource):
         if start == 0:
             _bad(f"{self.source} has a header but no data rows (0 traces)")
         self.n_traces = start
+
+
+def read_columns(path, expected: dict) -> dict:
+    """The arrays (``.npz``) or columns (table) of an input file named in ``expected`` (name -> the
+    dtype it must have, for the message) that it has; absent ones are left out."""
+    source = open_inputs(path)
+    if isinstance(source, _Npz):
+        arrays = {k: source.array(k, v) for k, v in expected.items()}
+        return {k: v for k, v in arrays.items() if v is not None}
+    frame = pd.read_csv(source.path) if source.csv else pd.read_parquet(source.path)
+    return {k: frame[k].to_numpy() for k in expected if k in frame.columns}
 
 
 def open_inputs(path) -> InputSource:

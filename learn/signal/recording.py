@@ -16,6 +16,7 @@ or no usable revolution (e.g. all clipped at the ADC range).
 from __future__ import annotations
 
 import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,8 @@ __all__ = ["RecordingError", "Recording", "is_recording", "open_recordings", "se
 MIN_RATE_HZ = 2000.0
 CHUNK = 1 << 18
 _MAGIC = b"\x93NUMPY"
+#: What a corrupted member raises while it is read (zlib.error: bad deflated data).
+_CORRUPT = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
 
 
 class RecordingError(UserError, ValueError):
@@ -123,29 +126,44 @@ def _npz(path: Path) -> Recording:
                 f.close()
 
     full = scalar.get("adc_full_scale")
-    return Recording(src, int(scalar.get("drive_id", 0)), scalar["sample_rate_Hz"], scalar["pressure_kPa"],
-                     int(shape[0]), read, None if full is None else float(full))
+    return Recording(src, _drive_id(scalar.get("drive_id", 0), src), float(scalar["sample_rate_Hz"]),
+                     float(scalar["pressure_kPa"]), int(shape[0]), read, None if full is None else float(full))
 
 
-def _header(z, key, src):
+def _drive_id(value, src) -> int:
+    """A whole number: int() would fail on NaN / inf and silently truncate 3.7 to drive 3."""
+    if isinstance(value, int):
+        return value
+    if not np.isfinite(value) or value != int(value):
+        raise RecordingError(f"{src}: drive_id must be a finite whole number (an integer), got {value!r}")
+    return int(value)
+
+
+def _header(z, key, src, expected: str = "a plain numeric array"):
     try:
         with z.open(f"{key}.npy") as f:
             version = np.lib.format.read_magic(f)
             read = np.lib.format.read_array_header_2_0 if version[0] >= 2 else np.lib.format.read_array_header_1_0
             shape, fortran, dtype = read(f)
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, SyntaxError) as exc:
+    except (*_CORRUPT, ValueError, SyntaxError) as exc:
         raise RecordingError(f"{src}: array {key!r} cannot be read ({type(exc).__name__}: {exc})") from None
     if dtype.hasobject or fortran and len(shape) > 1:
-        raise RecordingError(f"{src}: array {key!r} must be a plain numeric array")
+        raise RecordingError(f"{src}: array {key!r} must be {expected}"
+                             f"{', got dtype object (Python objects are never unpickled)' if dtype.hasobject else ''}")
     return shape, dtype
 
 
-def _scalar(z, key, src) -> float:
-    with z.open(f"{key}.npy") as f:
-        a = np.lib.format.read_array(f, allow_pickle=False)
+def _scalar(z, key, src) -> float | int:
+    """One number (an int stays an int: a drive id of 2**53 + 1 is not rounded)."""
+    _header(z, key, src, "one number (numpy dtype int or float)")
+    try:
+        with z.open(f"{key}.npy") as f:
+            a = np.lib.format.read_array(f, allow_pickle=False)
+    except (*_CORRUPT, ValueError) as exc:
+        raise RecordingError(f"{src}: array {key!r} cannot be read ({type(exc).__name__}: {exc})") from None
     if a.size != 1 or a.dtype.kind not in "fiu":
         raise RecordingError(f"{src}: {key} must be one number, got {a.dtype} {a.shape}")
-    return float(a.reshape(-1)[0])
+    return a.reshape(-1)[0].item()
 
 
 def _member(z, key):
@@ -156,7 +174,11 @@ def _member(z, key):
 
 
 def _read(f, dtype, rows, src, key):
-    buf = f.read(rows * dtype.itemsize)
+    try:
+        buf = f.read(rows * dtype.itemsize)
+    except _CORRUPT as exc:
+        raise RecordingError(f"{src}: array {key!r} cannot be read ({type(exc).__name__}: {exc}); the archive "
+                             "is corrupted") from None
     if len(buf) != rows * dtype.itemsize:
         raise RecordingError(f"{src}: array {key!r} ends early (truncated archive)")
     return np.frombuffer(buf, dtype=dtype).astype(np.float64)
@@ -171,6 +193,10 @@ def _check(rec: Recording) -> None:
     if not np.isfinite(rec.pressure_kPa) or not lo <= rec.pressure_kPa <= hi:
         raise RecordingError(f"{rec.source}: pressure_kPa = {rec.pressure_kPa:g} must lie in [{lo:g}, {hi:g}] kPa "
                              "(gauge inflation pressure; Pa or bar given?)")
+    full = rec.full_scale
+    if full is not None and not (np.isfinite(full) and 0 < full <= 1):
+        raise RecordingError(f"{rec.source}: adc_full_scale = {full:g} must lie in (0, 1] (the ADC's range as strain "
+                             "[-], e.g. 0.005 for 5000 microstrain; leave it out when unknown)")
 
 
 def _check_chunk(rec: Recording, x: np.ndarray, settings: FrontEndSettings) -> bool:

@@ -7,9 +7,10 @@ their reasoning are in docs/export.md ("Predict on a recording").
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 
-from ..config import check_keys, integer, number
+from ..config import ConfigError, check_keys, integer, number
 from ..dataset.passage import THRESHOLD_FRACTION
 
 __all__ = ["FrontEndSettings"]
@@ -81,6 +82,9 @@ class FrontEndSettings:
     @classmethod
     def from_config(cls, cfg=None, where: str = "frontend") -> FrontEndSettings:
         """A ``frontend`` mapping (any subset of the fields) -> checked settings."""
+        if cfg is not None and not isinstance(cfg, Mapping):  # dict(5): "'int' object is not iterable"
+            raise ConfigError(f"{where} must be a mapping of front-end settings (e.g. {where}.min_level_ue=200 "
+                              f"or {where}={{}}), got {cfg!r}")
         cfg = dict(cfg or {})
         check_keys(cfg, where, set(), {f.name for f in dataclasses.fields(cls)})
         v = {f.name: cfg.get(f.name, f.default) for f in dataclasses.fields(cls)}

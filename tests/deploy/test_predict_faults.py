@@ -17,7 +17,7 @@ import pytest
 from learn.deploy.runtime import NO_CARD_FLAG
 from learn.io import temp_target
 from tests.helpers import ROOT
-from tests.helpers.fs import mount_namespaces, run_on_tmpfs
+from tests.helpers.fs import break_deflated, mount_namespaces, run_on_tmpfs
 from tests.helpers.runs import predict_app, predict_in_process
 
 #: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
@@ -231,3 +231,138 @@ def test_predict_memory_does_not_grow_with_the_number_of_traces(exp, tmp_path):
         assert peaks[n]["n"] == n and len(pd.read_csv(tmp_path / f"p{n}.csv")) == n
     grow_MB = (peaks[40_000]["peak_kB"] - peaks[2_000]["peak_kB"]) / 1024
     assert grow_MB < 20, peaks
+
+
+# ------------------------------------------------------------------ drive model + tracker (issue 14)
+
+@pytest.fixture(scope="module")
+def life(exp, tmp_path_factory):
+    """A drive model with its card and a tracker in one directory (as scripts/export.py writes them)."""
+    from learn.deploy.export import export_drive_onnx
+    from learn.models.drive import DriveFusion
+    from learn.models.drive_graph import DriveGraph
+    from learn.models.tracker import TrackerConfig, TyreTracker
+
+    d = tmp_path_factory.mktemp("life")
+    export_drive_onnx(DriveGraph(exp["net"], DriveFusion()).eval(), d / "drive.onnx")
+    (d / "drive.card.json").write_text(json.dumps({"new_depth_mm": 8.0}))
+    TyreTracker(TrackerConfig(new_depth_mm=8.0, tyre_std_mm=0.3)).save(d / "tracker.json")
+    return d
+
+
+def _life_input(sample, path, **change):
+    """The sample's 8 traces as 4 drives of 2 tyres (``change``: arrays replaced), saved to ``path``."""
+    arrays = {**sample, "drive_id": np.repeat(np.arange(4), 2), "tyre_id": np.repeat(np.arange(2), 4),
+              "odometer_km": np.array([0, 0, 500, 500, 0, 0, 800, 800], float), **change}
+    if path.suffix == ".csv":
+        frame = _table(sample)
+        for k in ("drive_id", "tyre_id", "odometer_km"):
+            frame.insert(0, k, arrays[k])
+        frame.to_csv(path, index=False)
+    else:
+        np.savez(path, **arrays)
+    return path
+
+
+def _track(app, capsys, life, inp, out, **cfg):
+    return _predict(app, capsys, model=life / "drive.onnx", tracker=life / "tracker.json", input=inp,
+                    output=out, **cfg)
+
+
+def test_state_out_never_overwrites_a_file_the_run_reads(life, sample, app, capsys, tmp_path):
+    """state_out= the model's card (or a link to it, the tracker, state_in) was written over silently."""
+    inp, out = _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    code, _, err = _track(app, capsys, life, inp, out, state_out=tmp_path / "s.json")
+    assert code == 0 and (tmp_path / "s.json").is_file(), err
+    out.unlink()
+    before = {p: p.read_bytes() for p in life.iterdir()}
+    (tmp_path / "card.json").symlink_to(life / "drive.card.json")
+    for state_out, what in ((life / "drive.card.json", "model card"), (tmp_path / "card.json", "model card"),
+                            (life / "tracker.json", "tracker"), (tmp_path / "s.json", "state_in")):
+        code, _, err = _track(app, capsys, life, inp, out, state_in=tmp_path / "s.json", state_out=state_out)
+        _one_error(code, err, f"state_out='{state_out}' is the {what} file")
+        assert "never overwritten" in err and not out.exists()
+    (tmp_path / "s.csv").write_bytes((tmp_path / "s.json").read_bytes())  # state_in of any name
+    code, _, err = _track(app, capsys, life, inp, tmp_path / "s.csv", state_in=tmp_path / "s.csv")
+    _one_error(code, err, "is the state_in file")
+    assert {p: p.read_bytes() for p in life.iterdir()} == before
+
+
+def test_an_unwritable_state_out_is_refused_before_any_work(life, sample, app, capsys, tmp_path):
+    """state_out= a directory (or in a missing one) failed after the CSV was written, naming a temp file."""
+    inp, out = _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    (tmp_path / "dir.json").mkdir()
+    for state_out, needle in ((tmp_path / "dir.json", "is an existing directory; give a file path ending in .json"),
+                              (tmp_path / "no" / "s.json", "directory"), (tmp_path / "s.txt", "must end in .json")):
+        code, _, err = _track(app, capsys, life, inp, out, state_out=state_out)
+        _one_error(code, err, f"state_out='{state_out}'")
+        assert needle in err and not out.exists()
+    assert not [p for p in tmp_path.rglob("*") if temp_target(p)]
+
+
+@pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm for a read-only file system")
+def test_a_read_only_state_out_directory_is_refused_before_any_work(life, sample, tmp_path):
+    mnt, inp, out = tmp_path / "ro", _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    code = f"""
+import json, subprocess, sys
+p = subprocess.run([sys.executable, "scripts/predict.py", "model={life / 'drive.onnx'}",
+                    "tracker={life / 'tracker.json'}", "input={inp}", "output={out}", "state_out={mnt}/s.json"],
+                   capture_output=True, text=True)
+print(json.dumps({{"rc": p.returncode, "stderr": p.stderr}}))
+"""
+    res = run_on_tmpfs(mnt, code, size="64k", read_only=True)
+    _one_error(res["rc"], res["stderr"], f"state_out='{mnt}/s.json': directory '{mnt}' is not writable")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["cnn.onnx", "drive.onnx"])
+def test_a_truncated_onnx_model_is_one_line(exp, life, sample, app, capsys, tmp_path, name):
+    """A cut .onnx gave an InvalidProtobuf traceback (the drive-model probe read it before load_model)."""
+    src = exp["out"] / name if name == "cnn.onnx" else life / name
+    (tmp_path / name).write_bytes(src.read_bytes()[:5000])
+    shutil.copy(src.with_name(src.name.split(".")[0] + ".card.json"), tmp_path)
+    tracked = {"tracker": life / "tracker.json"} if name == "drive.onnx" else {}
+    code, _, err = _predict(app, capsys, model=tmp_path / name, input=_life_input(sample, tmp_path / "in.npz"),
+                            output=tmp_path / "p.csv", **tracked)
+    _one_error(code, err, f"model='{tmp_path / name}' could not be loaded as .onnx")
+
+
+@pytest.mark.parametrize("key, n, at", [("strain", 8, 0.0), ("strain", 800, 0.7), ("drive_id", 8, 0.0)])
+def test_a_corrupt_deflated_npz_is_one_line(life, sample, app, capsys, tmp_path, key, n, at):
+    """Bad deflated data gave a zlib.error traceback: in a header, in a later batch, in the drive ids."""
+    rng = np.random.default_rng(0)
+    strain = sample["strain"][rng.integers(0, len(sample["strain"]), n)] * rng.uniform(0.9, 1.1, (n, 1))
+    arrays = {"strain": strain, "pressure_kPa": np.full(n, 230.0), "speed_kmh": np.full(n, 60.0),
+              "drive_id": rng.integers(0, 1 << 40, n)}
+    np.savez_compressed(tmp_path / "in.npz", **arrays)
+    break_deflated(tmp_path / "in.npz", key, at)
+    code, _, err = _predict(app, capsys, model=life / "drive.onnx", input=tmp_path / "in.npz",
+                            output=tmp_path / "p.csv", batch_size=64)
+    _one_error(code, err, f"array '{key}' cannot be read")
+    assert "corrupted" in err and not (tmp_path / "p.csv").exists()
+
+
+@pytest.mark.parametrize("key, dtype", [("drive_id", "integers, floats or strings"),
+                                        ("tyre_id", "integers, floats or strings"), ("odometer_km", "numbers [km]")])
+def test_object_arrays_are_refused_by_name(life, sample, app, capsys, tmp_path, key, dtype):
+    """An object array gave 'Object arrays cannot be loaded when allow_pickle=False' as a traceback."""
+    inp = _life_input(sample, tmp_path / "in.npz", **{key: np.array([f"t{i // 2}" for i in range(8)], object)})
+    code, _, err = _track(app, capsys, life, inp, tmp_path / "p.csv")
+    _one_error(code, err, f"array '{key}' holds Python objects (dtype object, never unpickled); it must be {dtype}")
+
+
+@pytest.mark.parametrize("key, values, suffix", [
+    ("drive_id", [0, 0, 1, 1, 2, np.nan, 3, 3], ".npz"), ("drive_id", [0, 0, 1, 1, 2, np.inf, 3, 3], ".npz"),
+    ("tyre_id", [0, 0, np.nan, np.nan, 1, 1, 1, 1], ".npz"),  # a drive without a tyre: was a TypeError
+    ("drive_id", ["a", "a", "b", "b", "c", None, "d", "d"], ".csv"), ("drive_id", [0, 0, 1, 1, 2, None, 3, 3], ".csv")])
+def test_missing_ids_are_refused_by_name(life, sample, app, capsys, tmp_path, key, values, suffix):
+    """A NaN drive_id silently dropped its traces (NaN == NaN is false: a 'drive nan' of 0 traces)."""
+    values = np.array(values, object if suffix == ".csv" else float)
+    inp = _life_input(sample, tmp_path / f"in{suffix}", **{key: values})
+    bad = int(np.flatnonzero(pd.isna(values) | (values == np.inf))[0])
+    tracker = {"tracker": life / "tracker.json"}
+    for tracked in (tracker, {}) if key == "drive_id" else (tracker,):  # the drive model alone, and tracked
+        code, _, err = _predict(app, capsys, model=life / "drive.onnx", input=inp, output=tmp_path / "p.csv",
+                                **tracked)
+        _one_error(code, err, f"{key} has ")
+        assert f"non-finite value(s) (NaN, inf) in trace(s) [{bad}" in err and not (tmp_path / "p.csv").exists()

@@ -8,6 +8,7 @@ import pytest
 from learn.dataset.generate import compose_drives_config, run
 from learn.dataset.reader import open_streams
 from learn.deploy.drive_runtime import DRIVE_COLUMNS
+from tests.helpers.fs import break_deflated
 from tests.helpers.runs import N_ANGLES, predict_app, predict_in_process, run_script
 
 #: The tests of the export (deploy/conftest.py ``exp``) share one xdist worker, which builds it while the
@@ -98,3 +99,49 @@ def test_bad_recordings_are_refused_with_one_line_and_exit_2(streams, drive_onnx
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
     assert not out.exists()
+
+
+def _noise_recording(path, n=20_000, compressed=False, **change):
+    """A recording of gauge noise (refused by its scalars before any segmentation needs pulses)."""
+    signal = np.random.default_rng(0).standard_normal(n) * 1e-5
+    arrays = {"signal": signal, "sample_rate_Hz": 10_000.0, "pressure_kPa": 230.0, "drive_id": 1, **change}
+    (np.savez_compressed if compressed else np.savez)(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"drive_id": np.nan}, "drive_id must be a finite whole number (an integer), got nan"),
+    ({"drive_id": np.inf}, "drive_id must be a finite whole number (an integer), got inf"),
+    ({"drive_id": 3.7}, "drive_id must be a finite whole number (an integer), got 3.7"),  # was drive 3
+    ({"sample_rate_Hz": np.array([1e4], object)}, "'sample_rate_Hz' must be one number (numpy dtype int or float), "
+                                                  "got dtype object"),
+    ({"pressure_kPa": np.array(230.0, object)}, "'pressure_kPa' must be one number (numpy dtype int or float)"),
+    ({"adc_full_scale": 0.0}, "adc_full_scale = 0 must lie in (0, 1]"),
+    ({"adc_full_scale": -3e-3}, "adc_full_scale = -0.003 must lie in (0, 1]"),
+    ({"adc_full_scale": 5000.0}, "adc_full_scale = 5000 must lie in (0, 1]")])
+def test_bad_recording_scalars_are_refused_by_name(drive_onnx, tmp_path, change, message, app, capsys):
+    """NaN / inf ids and object scalars gave tracebacks; 3.7 became drive 3; a full scale <= 0 marked
+    every sample saturated ("no usable revolution" instead of the setting)."""
+    rec = _noise_recording(tmp_path / "r.npz", **change)
+    code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=tmp_path / "p.csv")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_a_corrupt_deflated_recording_is_one_line(drive_onnx, tmp_path, app, capsys):
+    """Bad deflated data in the signal's second chunk gave a zlib.error traceback."""
+    rec = _noise_recording(tmp_path / "r.npz", n=600_000, compressed=True)
+    break_deflated(rec, "signal", 0.7)
+    code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=tmp_path / "p.csv")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "array 'signal' cannot be read" in lines[0], err
+    assert "the archive is corrupted" in lines[0]
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_a_frontend_that_is_not_a_mapping_is_named(drive_onnx, tmp_path, app, capsys):
+    rec = _noise_recording(tmp_path / "r.npz")
+    code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=tmp_path / "p.csv", frontend=5)
+    assert code == 2 and err.strip() == ("error: frontend must be a mapping of front-end settings (e.g. "
+                                         "frontend.min_level_ue=200 or frontend={}), got 5"), err

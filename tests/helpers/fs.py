@@ -37,3 +37,24 @@ def run_on_tmpfs(mountpoint: Path, code: str, size: str = "1m", read_only: bool 
                           capture_output=True, text=True, timeout=timeout, cwd=Path(__file__).resolve().parents[2])
     assert done.returncode == 0, done.stderr[-3000:]
     return {**json.loads(done.stdout.strip().splitlines()[-1]), "_stderr": done.stderr}
+
+
+def break_deflated(path, key: str, at: float) -> None:
+    """Make the deflated data of member ``key`` of an ``.npz`` invalid from fraction ``at`` of the array on
+    (an invalid block type there: zlib.error when read; flipped bytes mostly decode to garbage instead)."""
+    import zipfile
+    import zlib
+
+    path = Path(path)
+    with zipfile.ZipFile(path) as z:
+        info, raw = z.getinfo(f"{key}.npy"), z.read(f"{key}.npy")
+    packer = zlib.compressobj(6, zlib.DEFLATED, -15)  # raw deflate, as in a zip member
+    good = packer.compress(raw[:int(at * len(raw))]) + packer.flush(zlib.Z_FULL_FLUSH)
+    data = good + b"\x07"  # BFINAL = 1, BTYPE = 11 (reserved)
+    assert len(data) < info.compress_size, "the array compresses too well to break it there"
+    blob = bytearray(path.read_bytes())
+    name_len, extra_len = (int.from_bytes(blob[info.header_offset + i:info.header_offset + i + 2], "little")
+                           for i in (26, 28))  # the local header's, which may differ from the directory's
+    start = info.header_offset + 30 + name_len + extra_len
+    blob[start:start + len(data)] = data  # same member size: the archive's directory stays valid
+    path.write_bytes(bytes(blob))
