@@ -149,7 +149,7 @@ def fit_drive_estimators(fit_ds, net, train_levels_mm, *, duration_s: float, see
     classes = (lab["vehicle_class"].astype(str).to_numpy()[rows] if "vehicle_class" in lab
                else np.zeros(len(rows), int))
     calib = np.isin(rows, _prefix(lab, rows[val], duration_s))
-    fitted = {"fusion": DriveFusion().fit(out.mean[calib], out.std[calib], truth[calib], drive[calib]),
+    fitted = {"fusion": DriveFusion().fit(out.mean[calib], out.std[calib], truth[calib], drive[calib], tyre[calib]),
               "strata": fit_strata_pool(out.mean, out.load, out.embed,
                                         lab["Fx_N"].to_numpy()[rows] / lab["load_N"].to_numpy()[rows],
                                         truth, drive, tyre, classes, val, seed=seed),

@@ -37,13 +37,23 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-__all__ = ["DriveFusion", "Z90", "RIDGE_ALPHAS", "fuse", "sub_drive_means", "interval_frame",
+__all__ = ["DriveFusion", "Z90", "RIDGE_ALPHAS", "small_sample_scale", "fuse", "sub_drive_means", "interval_frame",
            "physical_interval"]
 
 #: Two-sided 90 % normal quantile.
 Z90 = 1.6448536269514722
 #: Ridge penalties tried for the pooling heads (on standardised drive features) [-].
 RIDGE_ALPHAS = tuple(10.0 ** np.arange(-3.0, 3.5, 0.5))
+
+
+def small_sample_scale(n_tyres: int, n_fitted: int = 0) -> float:
+    """Factor on a predictive standard deviation calibrated on ``n_tyres`` tyres (``n_fitted`` mean
+    parameters fitted on the same ones): t_0.95(n_tyres - n_fitted) / z_0.95, so that the 90 %
+    interval mean +- Z90 sd is Student's. A spread estimated from a few tyres is itself uncertain:
+    1.005 at 200 tyres, 1.08 at 20, 1.13 at 10, 3.9 with one degree of freedom."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.95, max(int(n_tyres) - int(n_fitted), 1)) / Z90)
 
 
 def fuse(mean, var, drive_ids):
@@ -90,24 +100,34 @@ class DriveFusion:
     offset_mm: float = 0.0
     slope: float = 1.0
 
-    def fit(self, mean, std, truth, drive_ids) -> DriveFusion:
+    def fit(self, mean, std, truth, drive_ids, tyre_ids=None) -> DriveFusion:
         """Fit (a, b), c and tau on validation drives: (a, b) by regressing the fused means on the
-        truth (the fused mean does not depend on c), c from the per-trace z-scores about the line
-        (median of z^2 over its chi^2_1 median, robust to the tyre offsets), tau from the errors'
-        excess over their statistical variance."""
+        truth (the fused mean does not depend on c; only with three depths or more), c from the
+        per-trace z-scores about the line (median of z^2 over its chi^2_1 median, robust to the
+        tyre offsets), tau from the errors' excess over their statistical variance, with the
+        degrees of freedom the line took. Both then carry :func:`small_sample_scale` of the
+        calibration's tyres (``tyre_ids``; default: one per drive), so that a few tyres give wide
+        intervals rather than confident wrong ones."""
         mean, truth, drive_ids = np.asarray(mean, float), np.asarray(truth, float), np.asarray(drive_ids)
         std = np.maximum(np.asarray(std, float), self.min_std_mm)
         fused = fuse(mean, std**2, drive_ids)
         t = pd.Series(truth).groupby(drive_ids).first().loc[fused.index].to_numpy()
-        if len(fused) >= 3 and np.ptp(t) > 0:
+        n_tyres = len(np.unique(np.asarray(drive_ids if tyre_ids is None else tyre_ids)))
+        line = 0
+        if np.unique(t).size >= 3:  # two depths give a line through two means: no error left to see
             self.slope, self.offset_mm = (float(v) for v in np.polyfit(t, fused["mean"].to_numpy(), 1))
+            line = 2
             if self.slope <= 0.05:  # no usable trend: keep the identity rather than divide by ~0
-                self.slope, self.offset_mm = 1.0, 0.0
+                self.slope, self.offset_mm, line = 1.0, 0.0, 0
         z2 = ((mean - self.offset_mm - self.slope * truth) / std) ** 2
         self.variance_scale = float(np.median(z2) / 0.454936)  # median of chi^2_1
         est = (fused["mean"].to_numpy() - self.offset_mm) / self.slope
         var_stat = self.variance_scale * fused["var_stat"].to_numpy() / self.slope**2
-        self.tyre_std_mm = float(math.sqrt(max(float(np.mean((est - t) ** 2 - var_stat)), 0.0)))
+        dof = n_tyres / max(n_tyres - line, 1)  # residuals about a fitted line understate the error
+        tau2 = max(float(np.mean((est - t) ** 2 - var_stat)) * dof, 0.0)
+        scale = small_sample_scale(n_tyres, line)
+        self.variance_scale *= scale**2
+        self.tyre_std_mm = float(math.sqrt(tau2)) * scale
         return self
 
     def predict(self, mean, std, drive_ids) -> pd.DataFrame:

@@ -23,7 +23,7 @@ import pandas as pd
 import torch
 from torch import nn
 
-from .drive import RIDGE_ALPHAS, interval_frame, sub_drive_means
+from .drive import RIDGE_ALPHAS, interval_frame, small_sample_scale, sub_drive_means
 
 __all__ = ["DriveMeanPool", "fit_mean_pool"]
 
@@ -135,8 +135,9 @@ def fit_mean_pool(embed, truth, drive_ids, tyre_ids, val, *, seed: int,
         Xv, who_v, n_v = sub_drive_means(embed[val], drive_ids[val], rng=rng, n_sub=2 * n_sub)
         err2 = (head.predict((Xv - mu) / sd) - drive_truth.loc[who_v].to_numpy()) ** 2
         (tau2, a), _ = nnls(np.c_[np.ones(len(n_v)), 1.0 / n_v], err2)
-        pool.tyre_var_mm2.fill_(float(tau2))
-        pool.trace_var_mm2.fill_(float(a))
+        scale2 = small_sample_scale(len(np.unique(tyre_ids[val]))) ** 2  # calibrated on these tyres
+        pool.tyre_var_mm2.fill_(float(tau2) * scale2)
+        pool.trace_var_mm2.fill_(float(a) * scale2)
         precision = LedoitWolf(assume_centered=True).fit(Z[whole]).precision_
         zv = (Xv[n_v == pd.Series(n_v).groupby(who_v).transform("max").to_numpy()] - mu) / sd
         pool.range_precision.copy_(torch.from_numpy(precision.astype(np.float32)))

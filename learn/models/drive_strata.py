@@ -35,7 +35,7 @@ import pandas as pd
 import torch
 from torch import nn
 
-from .drive import RIDGE_ALPHAS, interval_frame
+from .drive import RIDGE_ALPHAS, interval_frame, small_sample_scale
 
 __all__ = ["StrataPool", "TRACTION_EDGES", "strata_features", "fit_strata_pool"]
 
@@ -197,6 +197,8 @@ def fit_strata_pool(depth_mm, load_N, embed, traction_true, truth, drive_ids, ty
     alpha = min(alphas, key=lambda a: np.mean((oof[a] - y) ** 2))
     head = Ridge(alpha=alpha).fit(Z, y)
     (tau2, a_n), _ = nnls(np.c_[np.ones(len(n)), 1.0 / n], (oof[alpha] - y) ** 2)
+    scale2 = small_sample_scale(len(np.unique(tyre_ids[~val]))) ** 2  # out-of-fold errors of these tyres
+    tau2, a_n = tau2 * scale2, a_n * scale2
     whole = n == pd.Series(n).groupby(parent).transform("max").to_numpy()
     precision = LedoitWolf(assume_centered=True).fit(Z[whole]).precision_
     _, Xv, _ = strata_features(depth_mm[val], load_N[val], traction[val], drive_ids[val], pool.edges.numpy())

@@ -59,6 +59,31 @@ def test_fusion_undoes_the_shrinkage_of_per_trace_estimates():
     assert naive[deep].mean() < -0.3 < 0.3 < naive[shallow].mean()  # what the line removes
 
 
+@pytest.mark.parametrize("n_tyres", [3, 5])
+def test_fusion_calibrated_on_few_tyres_still_covers_90_percent(n_tyres):
+    """A calibration on a few tyres (two drives each, shrunk estimates m = 0.5 + 0.9 t + u + e,
+    tau 0.5 mm): the line's degrees of freedom and Student's quantile keep the intervals honest
+    across calibrations (mean coverage of new tyres measured 0.94 / 0.87 at 3 / 5 tyres, 0.85 / 0.88
+    at 8 / 20; without them 0.48 / 0.67 / 0.73 / 0.85: with two depths the line went through both
+    means and left tau at 0)."""
+    rng = np.random.default_rng(n_tyres)
+
+    def tyres(n, drives):
+        t, u = rng.choice(np.arange(1.0, 10.0), n), rng.normal(0.0, 0.5, n)
+        k = np.repeat(np.arange(n), drives * 40)
+        drive = k * drives + np.tile(np.repeat(np.arange(drives), 40), n)
+        return 0.5 + 0.9 * t[k] + u[k] + rng.normal(0.0, 1.0, k.size), np.ones(k.size), t[k], drive, k
+
+    cover = []
+    for _ in range(60):
+        fusion = DriveFusion().fit(*tyres(n_tyres, 2))
+        m, s, t, drive, _ = tyres(100, 1)
+        per = fusion.predict(m, s, drive)
+        truth = t[::40]
+        cover.append(((truth >= per["tread_depth_lo_mm"]) & (truth <= per["tread_depth_hi_mm"])).mean())
+    assert np.mean(cover) >= 0.85
+
+
 def test_without_the_tyre_term_the_interval_lies():
     m, s, t, ids = _drives(np.random.default_rng(2), tau=0.3)
     naive = DriveFusion(variance_scale=2.0, tyre_std_mm=0.0, min_std_mm=0.0).predict(m, s, ids)
