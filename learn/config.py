@@ -85,10 +85,10 @@ def number(value, key: str, low: float = -math.inf, high: float = math.inf,
 
 def integer(value, key: str, low: int = 0, high: int | None = None) -> int:
     """Return ``value`` as an int after checking its type and ``low <= value <= high``."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{key} must be an integer, got {value!r}")
+    bound = f"[{low}, {high}]" if high is not None else f">= {low}"
+    if isinstance(value, bool) or not isinstance(value, int):  # the message gives the range too
+        raise ConfigError(f"{key} must be an integer {'in ' if high is not None else ''}{bound}, got {value!r}")
     if value < low or (high is not None and value > high):
-        bound = f"[{low}, {high}]" if high is not None else f">= {low}"
         raise ConfigError(f"{key} must be {bound}, got {value}")
     return int(value)
 

@@ -2,7 +2,8 @@
 
 :func:`evaluate` takes every model's predictions of the validation and held-out traces of the
 dataset from its training run directory where the run made them on the same traces
-(:func:`run_predictions`), and otherwise reloads the model (``model/cnn.pt`` or
+(:func:`run_predictions`; each run's validation traces are its own, drawn with the split seed and
+share in its ``metrics.json``), and otherwise reloads the model (``model/cnn.pt`` or
 ``model/<name>.skops``) and predicts them; it writes
 one combined ``report.json`` / ``report.md`` (schema: :mod:`learn.experiment.report`; report.md
 embeds the figures, copied into ``figures/`` next to it by :mod:`learn.experiment.figures`) into
@@ -28,6 +29,7 @@ from .figures import copy_figures, gather_figures
 from .metrics import CONTEXT_COLUMNS, prediction_frame, summarise
 from .report import summary_table, write_report
 from .schema import EvaluateConfig, check
+from .splits import WearLevelSplit
 from .train import run_dir_of
 
 __all__ = ["evaluate", "run_predictions", "SHORTFALL_NOTES"]
@@ -72,8 +74,8 @@ def evaluate(cfg: DictConfig) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     ds = open_checked(cfg.data.path, verify=bool(cfg.data.get("verify_checksums", True)))
     split = instantiate(cfg.split, _convert_="all")
-    idx = split.split(ds.labels["wear_mm"].to_numpy())
-    sets = {"val": idx.val, **idx.heldout}
+    wear = ds.labels["wear_mm"].to_numpy()
+    idx = split.split(wear)
     report = {"heldout": {k: list(v) for k, v in idx.heldout_levels_mm.items()},
               "train_levels_mm": list(idx.train_levels_mm),
               "dataset": str(Path(cfg.data.path).resolve()), "models": {}, "runs": {}}
@@ -84,6 +86,7 @@ def evaluate(cfg: DictConfig) -> dict:
             raise ConfigError(f"{d} was trained with held-out levels {meta['heldout']}, but this "
                              f"evaluation holds out {report['heldout']}: its training saw levels "
                              "this report would call held out")
+        sets = {"val": _own_validation(d, meta, split, wear, idx.val), **idx.heldout}
         # The run's own predictions, when they are of these traces; else the saved model predicts.
         saved = run_predictions(d, ds.labels, sets) if meta.get("name") else None
         if saved is None:
@@ -134,6 +137,23 @@ def evaluate(cfg: DictConfig) -> dict:
     print(summary_table(report))
     print(f"\nreport: {mpath.resolve()} and {jpath.resolve()}")
     return report
+
+
+def _own_validation(run_dir, meta: dict, split, wear, val) -> np.ndarray:
+    """The run's own validation traces: drawn with its split's seed and share (``metrics.json``),
+    not this evaluation's, which would score the model on traces it was trained on."""
+    own = meta.get("split")
+    if own is None:  # a run from before they were saved: only its own predictions tell its val set
+        path = RunDir(run_dir).predictions
+        saved = pd.read_parquet(path, columns=["set", "trace_index"]) if path.exists() else None
+        if saved is not None and np.array_equal(saved.loc[saved["set"] == "val", "trace_index"].to_numpy(), val):
+            return val
+        raise ConfigError(f"{run_dir}: metrics.json does not record the run's split (seed, val_fraction), so "
+                          "its validation traces are unknown; retrain it")
+    if (int(own["seed"]), float(own["val_fraction"])) == (int(split.seed), float(split.val_fraction)):
+        return val
+    return WearLevelSplit(heldout=split.heldout, val_fraction=float(own["val_fraction"]), seed=int(own["seed"]),
+                          name=split.name).split(wear).val
 
 
 #: The columns of :func:`learn.experiment.metrics.prediction_frame`.

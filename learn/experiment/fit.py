@@ -49,16 +49,25 @@ class Fitted:
 
 
 class _History(L.Callback):
-    """Per-epoch train / val metrics for the learning-curve figure."""
+    """Per-epoch train / val metrics for the learning-curve figure, one row per epoch.
+
+    Lightning runs the epoch's validation (``on_validation_epoch_end``) before it reduces the
+    epoch's train metrics, so a row read there holds the previous epoch's train/*: the val/*
+    metrics are kept there and the row is written in ``on_train_epoch_end``, once both are there.
+    """
 
     def __init__(self):
         self.rows = []
+        self._val = {}
 
     def on_validation_epoch_end(self, trainer, pl_module):
-        if trainer.sanity_checking:
-            return
-        m = {k: float(v) for k, v in trainer.callback_metrics.items() if "/" in k}
-        self.rows.append({"epoch": trainer.current_epoch + 1, **m})
+        if not trainer.sanity_checking:
+            self._val = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        train = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
+        self.rows.append({"epoch": trainer.current_epoch + 1, **train, **self._val})
+        self._val = {}  # an epoch without validation gets no val/* (not the last epoch's)
 
 
 class _Throughput(L.Callback):

@@ -5,7 +5,10 @@ wrong type fails at composition with its full key, and :func:`check` runs the ra
 the dataclasses before any work. The sections that are ``_target_`` objects (``data``,
 ``split``, ``model``, ``trainer``, ``callbacks``) are checked by the objects they build, whose
 errors name the key: :class:`learn.experiment.datamodule.WearDataModule`,
-:class:`learn.experiment.splits.WearLevelSplit`, :class:`learn.models.cnn.StrainCNN`.
+:class:`learn.experiment.splits.WearLevelSplit`, :class:`learn.models.cnn.StrainCNN`; the
+``trainer`` and ``model`` options those objects only meet after the dataset is opened (or that
+Lightning would misread: ``max_epochs=-1`` is "no limit") are checked here, up front
+(:func:`check_trainer`, :func:`check_model`).
 """
 
 from __future__ import annotations
@@ -18,10 +21,10 @@ import numpy as np
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
-from ..config import ConfigError, integer
+from ..config import ConfigError, boolean, integer, number
 
 __all__ = ["MetricsConfig", "MlflowLoggerConfig", "LoggerConfig", "TrainConfig", "EvaluateConfig", "DrivesConfig",
-           "LifeConfig", "TrackerSettings", "check"]
+           "LifeConfig", "TrackerSettings", "check", "check_trainer", "check_model"]
 
 
 @dataclass
@@ -182,7 +185,56 @@ def check(cfg, schema: type) -> None:
     plain = OmegaConf.to_container(cfg, resolve=False)
     plain.pop("hydra", None)
     node = OmegaConf.merge(OmegaConf.structured(schema), plain)
+    if schema is TrainConfig:  # the `_target_` sections below are not typed: their ranges here
+        check_trainer(cfg.get("trainer"))
+        check_model(cfg.get("model"))
     for key in ("paths", "data", "split", "model", "callbacks", "trainer", "run_dirs"):
         if key in node:  # `_target_` sections and paths keep their interpolations unresolved here
             node[key] = None
     OmegaConf.to_object(node)
+
+
+def _optional(section, key, check):
+    """``check(value, full key)`` where ``section`` sets ``key`` (null keeps Lightning's default)."""
+    value = section.get(key) if section is not None else None
+    if value is not None:
+        check(value, key)
+
+
+def check_trainer(trainer) -> None:
+    """Ranges of the ``trainer`` keys of ``conf/trainer/*.yaml`` (``lightning.pytorch.Trainer``)."""
+    if trainer is None:
+        return
+    max_epochs = integer(trainer.get("max_epochs"), "trainer.max_epochs", 1)  # Lightning: -1 is no limit
+    _optional(trainer, "min_epochs", lambda v, k: integer(v, f"trainer.{k}", 0, max_epochs))
+    for key, low in (("num_nodes", 1), ("accumulate_grad_batches", 1), ("log_every_n_steps", 1),
+                     ("num_sanity_val_steps", -1)):  # -1: every validation batch
+        _optional(trainer, key, lambda v, k, low=low: integer(v, f"trainer.{k}", low))
+    _optional(trainer, "gradient_clip_val", lambda v, k: number(v, f"trainer.{k}", 0))
+    for key in ("enable_progress_bar", "enable_model_summary", "sync_batchnorm"):
+        _optional(trainer, key, lambda v, k: boolean(v, f"trainer.{k}"))
+
+
+def check_model(model) -> None:
+    """Ranges of the ``model`` options that are only read after the dataset is opened."""
+    if model is None:
+        return
+    _optional(model, "max_train_traces", lambda v, k: integer(v, f"model.{k}", 2))
+    _optional(model, "smooth_samples", lambda v, k: integer(v, f"model.{k}", 1))
+    _optional(model, "cross_validate", lambda v, k: boolean(v, f"model.{k}"))
+    for f in model.get("learning_curve_fractions") or []:
+        number(f, "model.learning_curve_fractions", 0, 1, low_open=True, high_open=True)
+    if model.get("estimator") is not None:  # the factories check their keys; building one is cheap
+        from hydra.utils import instantiate
+
+        instantiate(model.estimator)
+    opt = (model.get("module") or {}).get("optimizer") or {}
+    _optional(opt, "lr", lambda v, k: number(v, f"model.module.optimizer.{k}", 0, low_open=True))
+    _optional(opt, "weight_decay", lambda v, k: number(v, f"model.module.optimizer.{k}", 0))
+    weights = (model.get("module") or {}).get("target_weights")
+    if weights is not None:
+        weights = [number(w, "model.module.target_weights", 0) for w in weights]
+        if len(weights) != 2 or sum(weights) <= 0:
+            raise ConfigError("model.module.target_weights must be two weights >= 0 (tread_depth_mm, load_N) "
+                              f"with a positive sum, got {weights}")
+    _optional(model.get("net"), "hidden", lambda v, k: integer(v, f"model.net.{k}", 1))

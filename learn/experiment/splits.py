@@ -134,6 +134,7 @@ class WearLevelSplit:
             raise ConfigError(
                 f"at least two training wear levels must remain, got {train_levels} mm; "
                 "hold out fewer levels")
+        self._check_names(train_levels)
         rng = np.random.default_rng(self.seed)
         val_mask = np.zeros(w.size, bool)
         for x in train_levels:  # stratified: the same share of every training level
@@ -148,6 +149,18 @@ class WearLevelSplit:
         return SplitIndices(train=train, val=val, heldout=heldout,
                             heldout_levels_mm=dict(self.heldout),
                             train_levels_mm=tuple(train_levels))
+
+    def _check_names(self, train_levels) -> None:
+        """The named sets are what the module doc says they are, else their reports mislabel them:
+        ``interpolation`` inside the open range of the training levels, ``extrapolation`` outside."""
+        lo, hi = train_levels[0], train_levels[-1]
+        for set_name, inside in (("interpolation", True), ("extrapolation", False)):
+            bad = [x for x in self.heldout.get(set_name, ()) if (lo < x < hi) != inside]
+            if bad:
+                where = "inside" if inside else "outside"
+                raise ConfigError(
+                    f"split.heldout.{set_name} levels {bad} mm must lie {where} the training range "
+                    f"({lo:g}, {hi:g}) mm of the remaining levels {train_levels} mm")
 
     def leave_one_level_out(self, wear_mm, indices) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
         """Leave-one-level-out folds over the training levels among ``indices``.

@@ -97,11 +97,11 @@ def train(cfg: DictConfig) -> dict:
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     L.seed_everything(int(cfg.seed), workers=True)
-    run_dir = run_dir_of(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
     split = instantiate(cfg.split, _convert_="all")
     dm = instantiate(cfg.data, _partial_=True)(split=split)
-    dm.setup()
+    dm.setup()  # the split's levels are checked against the dataset's before the run dir is made
+    run_dir = run_dir_of(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
     ds, idx = dm.dataset, dm.indices
     check_no_leak(ds.labels["wear_mm"].to_numpy(), idx, split)
     log.info("split %s: %d train, %d val, %s", split.name, len(idx.train), len(idx.val),
@@ -131,6 +131,8 @@ def train(cfg: DictConfig) -> dict:
             "n_train": int(len(idx.train)), "n_val": int(len(idx.val)),
             "train_levels_mm": list(idx.train_levels_mm),
             "heldout": {k: list(v) for k, v in idx.heldout_levels_mm.items()},
+            # what draws the validation traces: evaluate.py scores the run on its own ones
+            "split": {"name": split.name, "seed": int(split.seed), "val_fraction": float(split.val_fraction)},
             "dataset": str(Path(cfg.data.path).resolve()), "metrics": metrics,
             "leave_one_level_out": fitted.cv, "history": fitted.history,
             "throughput": fitted.throughput,

@@ -89,6 +89,8 @@ def gbt(max_iter: int = 500, learning_rate: float = 0.1, max_leaf_nodes: int = 3
     _positive("max_iter", max_iter)
     _positive("learning_rate", learning_rate)
     _positive("l2_regularization", l2_regularization, inclusive=True)
+    if isinstance(max_leaf_nodes, bool) or int(max_leaf_nodes) != max_leaf_nodes or max_leaf_nodes < 2:  # sklearn's
+        raise ConfigError(f"model.estimator.max_leaf_nodes must be an integer >= 2, got {max_leaf_nodes!r}")
     reg = MultiOutputRegressor(HistGradientBoostingRegressor(
         max_iter=int(max_iter), learning_rate=float(learning_rate),
         max_leaf_nodes=int(max_leaf_nodes), l2_regularization=float(l2_regularization),

@@ -63,3 +63,27 @@ def test_saved_predictions_are_reused_only_for_the_same_traces_and_the_reloaded_
     a = pd.read_parquet(tmp_path / "eval_reused" / "predictions.parquet")
     b = pd.read_parquet(tmp_path / "eval_reloaded" / "predictions.parquet")
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_run_is_scored_on_its_own_validation_traces(tiny, tmp_path):
+    """A run of split seed 1 evaluated with the default seed 0: its val set stays its own (a seed-0
+    draw shared most of its traces with the run's training traces), the held-out sets are unchanged."""
+    from learn.config import ConfigError
+
+    run = Path(_train("ridge", tiny, tmp_path, ["logger=none", "seed=1", "split.val_fraction=0.2"])["run_dir"])
+    trained = json.loads((run / "metrics.json").read_text())
+    assert trained["split"] == {"name": "wear_levels", "seed": 1, "val_fraction": 0.2}
+    own = pd.read_parquet(run / "predictions.parquet")
+    report = _evaluate(tiny, tmp_path, run, "eval_seed0")
+    scored = pd.read_parquet(tmp_path / "eval_seed0" / "predictions.parquet")
+    for set_name in own.set.unique():
+        assert list(scored.loc[scored.set == set_name, "trace_index"]) == \
+            list(own.loc[own.set == set_name, "trace_index"]), set_name
+        assert report["models"]["ridge"][set_name]["tread_depth_rmse_mm"] == pytest.approx(
+            trained["metrics"][set_name]["tread_depth_rmse_mm"], rel=1e-9)
+    # a run from before the split was saved: refused unless its predictions show the same val set
+    older = tmp_path / "older_run"
+    shutil.copytree(run, older)
+    (older / "metrics.json").write_text(json.dumps({k: v for k, v in trained.items() if k != "split"}))
+    with pytest.raises(ConfigError, match="does not record the run's split"):
+        _evaluate(tiny, tmp_path, older, "eval_older")

@@ -67,3 +67,14 @@ def test_missing_level_and_too_few_training_levels():
         WearLevelSplit(heldout={"interpolation": [2.25]}).split(w)
     with pytest.raises(ValueError, match="two training wear levels"):
         WearLevelSplit(heldout={"interpolation": list(LEVELS[1:])}).split(w)
+
+
+def test_set_names_must_match_the_training_levels():
+    w = _wear()  # levels 0 to 6 mm
+    with pytest.raises(ValueError, match=r"split.heldout.interpolation levels \[0.0\] mm must lie inside the "
+                                         r"training range \(0.5, 5.5\) mm"):
+        WearLevelSplit(heldout={"interpolation": [0.0], "extrapolation": [6.0]}).split(w)
+    with pytest.raises(ValueError, match=r"split.heldout.extrapolation levels \[3.0\] mm must lie outside"):
+        WearLevelSplit(heldout={"interpolation": [1.5], "extrapolation": [3.0]}).split(w)
+    # the most and the least worn level are both extrapolation; other names are not checked
+    WearLevelSplit(heldout={"interpolation": [3.0], "extrapolation": [0.0, 6.0], "other": [0.5]}).split(w)

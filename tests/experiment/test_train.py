@@ -60,6 +60,22 @@ def test_train_every_family(model, tiny, tmp_path):
         assert any(k.startswith("val/loss") for k in run.data.metrics)
 
 
+def test_cnn_history_rows_hold_their_own_epochs_metrics(tiny, tmp_path):
+    """Row k of the learning curve is epoch k's train and val metrics (they were a train epoch behind:
+    row 1 without train/*, the last epoch's lost), as Lightning's logger has them per epoch."""
+    import mlflow
+
+    s = _train("cnn", tiny, tmp_path, ["trainer.max_epochs=3", "logger.mlflow.log_model=false"])
+    rows = s["history"]
+    assert [r["epoch"] for r in rows] == [1, 2, 3]
+    assert json.loads((Path(s["run_dir"]) / "metrics.json").read_text())["history"] == rows
+    client = mlflow.MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    for key in ("train/loss", "train/tread_depth_rmse_mm", "val/loss"):  # val/*_rmse_*: also the final metrics
+        logged = [m.value for m in sorted(client.get_metric_history(s["mlflow_run_id"], key),
+                                          key=lambda m: m.step)]
+        assert [r.get(key) for r in rows] == pytest.approx(logged, rel=1e-6), key
+
+
 def test_loaders_never_see_heldout_levels(tiny):
     dm = WearDataModule(tiny, WearLevelSplit(), batch_size=64)
     dm.setup()
