@@ -50,7 +50,7 @@ def small_sample_scale(n_tyres: int, n_fitted: int = 0) -> float:
     """Factor on a predictive standard deviation calibrated on ``n_tyres`` tyres (``n_fitted`` mean
     parameters fitted on the same ones): t_0.95(n_tyres - n_fitted) / z_0.95, so that the 90 %
     interval mean +- Z90 sd is Student's. A spread estimated from a few tyres is itself uncertain:
-    1.005 at 200 tyres, 1.08 at 20, 1.13 at 10, 3.9 with one degree of freedom."""
+    1.005 at 200 tyres, 1.05 at 20, 1.10 at 10 (1.13 with a fitted line), 3.8 with one degree of freedom."""
     from scipy.stats import t
 
     return float(t.ppf(0.95, max(int(n_tyres) - int(n_fitted), 1)) / Z90)
