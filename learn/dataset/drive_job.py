@@ -29,7 +29,7 @@ from .schema import load_drives
 from .sensor import SENSOR_LABEL_UNITS, SensorModel
 from .vehicle import GRAVITY_M_S2, WHEELS, Vehicle
 
-__all__ = ["DRIVES_ALGORITHM_VERSION", "DRIVE_LABEL_UNITS", "DriveJob", "build_drive_job"]
+__all__ = ["DRIVES_ALGORITHM_VERSION", "DRIVE_LABEL_UNITS", "DriveJob", "build_drive_job", "check_revolutions"]
 
 #: Bumped whenever the same drive config would give other bytes (part of the plan hash).
 DRIVES_ALGORITHM_VERSION = 3  # 3: sensor.trigger (passage), stream label reference_time_s
@@ -217,7 +217,8 @@ def build_drive_job(cfg) -> tuple[DriveJob, dict]:
     tire, plan = job.tire, job.drive_plan
     r0 = tire.R + 0.5 * tire.h + tire.l
     job.sensor.check_rate(plan.max_speed_kmh / 3.6 / (2 * math.pi * (r0 - job.wear_levels_mm[-1] * 1e-3)),
-                          plan.min_speed_kmh / 3.6 / (2 * math.pi * r0), tire.n_modes)
+                          plan.min_speed_kmh / 3.6 / (2 * math.pi * r0), tire.n_modes, speed_key="drive.min_speed_kmh")
+    check_revolutions(job, "n_drives")
     options = {"workers": gc.workers or _cpu_count(), "shard": gc.shard, "progress": gc.progress,
                "mlflow": dataclasses.asdict(gc.mlflow)}
     return job, options
@@ -233,7 +234,24 @@ def _check_contact(job: DriveJob) -> None:
     try:
         simulate_batch(job.tire, load, p * 1e3, job.drive_plan.max_speed_kmh / 3.6, 0.0, wear,
                        n_angles=2 * job.tire.n_modes + 2, **soft)
-    except ValueError as err:
+    except (ValueError, RuntimeError) as err:  # RuntimeError: the contact solve does not converge
         key = "vehicle.mass_kg" if job.vehicle is not None else "fleet.classes"
         raise ConfigError(f"{key}: wheel loads up to {load:.0f} N are too high for pressure.cold_kPa.min = "
-                          f"{p:g} kPa: {err}") from None
+                          f"{p:g} kPa: {str(err).splitlines()[0]}") from None
+
+
+def check_revolutions(job: DriveJob, count_key: str) -> None:
+    """Refuse a plan in which no drive records a revolution (its dataset would be empty).
+
+    Only the speed profiles are drawn (no physics), in growing chunks of drives: a plan whose first
+    drive records one costs one drive; an empty plan costs its whole profile, less than its shards."""
+    start, size = 0, 1
+    while start < job.n_drives:
+        ids = np.arange(start, min(start + size, job.n_drives))
+        if len(job.drive_plan.draw(job.seed, ids)[1]["drive"]):
+            return
+        start, size = start + len(ids), min(4 * size, 256)
+    p = job.drive_plan
+    raise ConfigError(f"drive.min_speed_kmh = {p.min_speed_kmh:g} km/h is never reached by any of the {job.n_drives} "
+                      f"drive(s) of drive.duration_s = {p.duration_s:g} s (seed {job.seed}): no revolution to record; "
+                      f"lower drive.min_speed_kmh, or raise drive.duration_s or {count_key}")

@@ -217,18 +217,29 @@ class DrivePlan:
             drawn = tuple(dataclasses.replace(s, weight=s.weight / total) for s in drawn)
         else:
             drawn = (DriverStyle.from_config("default", 1.0, cycle, drive, "cycle"),)
-        return cls(
+        min_speed = number(drive["min_speed_kmh"], "drive.min_speed_kmh", 0, 100, low_open=True)
+        for s in drawn:  # a top speed at or below the recording threshold records nothing
+            if s.max_speed_kmh is not None and s.max_speed_kmh <= min_speed:
+                key = f"fleet.styles.{s.name}.max_speed_kmh" if styles else "drive.max_speed_kmh"
+                raise ConfigError(f"{key} = {s.max_speed_kmh:g} km/h must be above drive.min_speed_kmh = "
+                                  f"{min_speed:g} km/h (no revolution is recorded below it)")
+        plan = cls(
             styles=drawn, constant_speed_kmh=const,
             duration_s=number(drive["duration_s"], "drive.duration_s", 1, 86400),
             revolution_rate_Hz=number(drive["revolution_rate_Hz"], "drive.revolution_rate_Hz", 0, 100,
                                       low_open=True),
-            min_speed_kmh=number(drive["min_speed_kmh"], "drive.min_speed_kmh", 0, 100, low_open=True),
+            min_speed_kmh=min_speed,
             section_length_m=value_range(road["section_length_m"], "road.section_length_m", 10, 1e6),
             mu_s=value_range(road["mu_s"], "road.mu_s", 0, 3, low_open=True),
             cold_kPa=value_range(pressure["cold_kPa"], "pressure.cold_kPa", 50, 1000),
             warm_rise_pct=value_range(pressure["warm_rise_pct"], "pressure.warm_rise_pct", 0, 50),
             warm_fraction=number(pressure["warm_fraction"], "pressure.warm_fraction", 0, 1),
         )
+        if plan.max_speed_kmh <= min_speed:
+            raise ConfigError(f"drive.min_speed_kmh = {min_speed:g} km/h must be below {plan.max_speed_kmh:.4g} km/h, "
+                              "the top speed of any drive (cycle maximum x speed_scale.max x perturbation): "
+                              "no revolution would be recorded")
+        return plan
 
     @property
     def cycle_names(self) -> tuple:

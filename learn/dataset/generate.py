@@ -138,8 +138,15 @@ def generate_shard(job: Job | DriveJob, index: int, points=None) -> dict:
 
 
 def _check_plan(job: Job) -> None:
-    """Create plan.json exclusively, or refuse an out_dir that holds another plan's data."""
+    """Create plan.json exclusively, or refuse an out_dir holding another plan's data (without plan.json,
+    checked against its manifest first: a refused run writes no plan.json that locks the dataset out)."""
     path = job.out_dir / PLAN
+    if not path.exists():
+        try:
+            manifest = read_manifest(job.out_dir)
+        except DatasetError:  # none, or damaged: this run rewrites it
+            manifest = {"plan_hash": job.plan_hash}
+        _same_plan(job, manifest)
     try:
         write_json(path, {"format_version": FORMAT_VERSION, "plan_hash": job.plan_hash,
                           "config": job.data_config}, exclusive=True)
@@ -151,12 +158,14 @@ def _check_plan(job: Job) -> None:
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise DatasetError(f"{path} is not valid JSON (corrupted); it defines what {job.out_dir} holds, "
                            "so nothing is touched: choose another out_dir or delete it") from None
+    _same_plan(job, old)
+
+
+def _same_plan(job: Job, old: dict) -> None:
     if old.get("plan_hash") != job.plan_hash:
         diff = _diff(flatten(old.get("config", {})), flatten(job.data_config))
-        raise ConfigError(
-            f"out_dir {job.out_dir} holds a dataset made with a different configuration "
-            f"({'; '.join(diff[:5])}); choose another out_dir or delete it"
-        )
+        raise ConfigError(f"out_dir {job.out_dir} holds a dataset made with a different configuration "
+                          f"({'; '.join(diff[:5])}); choose another out_dir or delete it")
 
 
 def _diff(old, new):

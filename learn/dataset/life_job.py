@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import ConfigError, integer
-from .drive_job import DRIVE_LABEL_UNITS, DriveJob, _check_contact
+from .drive_job import DRIVE_LABEL_UNITS, DriveJob, _check_contact, check_revolutions
 from .job import _cpu_count
 from .life import LIFE_LABEL_UNITS, Life, LifePlan
 from .schema import load_life
@@ -143,7 +143,8 @@ def build_life_job(cfg) -> tuple[LifeJob, dict]:
     tire, plan = job.tire, job.drive_plan
     r0 = tire.R + 0.5 * tire.h + tire.l
     job.sensor.check_rate(plan.max_speed_kmh / 3.6 / (2 * math.pi * (r0 - job.wear_levels_mm[-1] * 1e-3)),
-                          plan.min_speed_kmh / 3.6 / (2 * math.pi * r0), tire.n_modes)
+                          plan.min_speed_kmh / 3.6 / (2 * math.pi * r0), tire.n_modes, speed_key="drive.min_speed_kmh")
+    check_revolutions(job, "n_tyres")
     options = {"workers": gc.workers or _cpu_count(), "shard": gc.shard, "progress": gc.progress,
                "mlflow": dataclasses.asdict(gc.mlflow)}
     return job, options

@@ -19,7 +19,23 @@ from ..io import atomic_write, provenance, sha256_file, write_json
 from .job import Job
 from .storage import FORMAT_VERSION, LABELS, MANIFEST, check_free_space, shard_paths, shard_record
 
-__all__ = ["finalize"]
+__all__ = ["finalize", "concat_labels"]
+
+
+def concat_labels(frames: list) -> pd.DataFrame:
+    """``pd.concat`` that keeps every categorical column categorical.
+
+    A shard without rows (a drive that never reaches ``drive.min_speed_kmh``) comes back from
+    parquet with no categories; concat would then turn the column into object dtype. Frames whose
+    categories differ get the union (in order of first appearance); equal ones are left as they are,
+    so the bytes of datasets without such shards do not change.
+    """
+    for col in [c for c in frames[0].columns if isinstance(frames[0][c].dtype, pd.CategoricalDtype)]:
+        cats = list(dict.fromkeys(x for f in frames for x in f[col].cat.categories))
+        for f in frames:
+            if list(f[col].cat.categories) != cats:
+                f[col] = f[col].cat.set_categories(cats)
+    return pd.concat(frames, ignore_index=True)
 
 
 def finalize(job: Job, options: dict, summary: dict) -> dict:  # or a DriveJob
@@ -39,7 +55,7 @@ def finalize(job: Job, options: dict, summary: dict) -> dict:  # or a DriveJob
         f.insert(0, "row", np.arange(len(f), dtype=np.int64))
         f.insert(0, "shard", np.full(len(f), i, dtype=np.int64))
         frames.append(f)
-    labels = pd.concat(frames, ignore_index=True)
+    labels = concat_labels(frames)
     if "trace_id" not in labels:  # drive layout: ids are known once every shard is counted
         labels.insert(0, "trace_id", np.arange(len(labels), dtype=np.int64))
     with atomic_write(out / LABELS) as tmp:

@@ -37,6 +37,9 @@ DIMENSIONS = (
 STIFFNESS = {"k_w": "k_w_N_m2", "k_v": "k_v_N_m2", "E": "E_Pa", "k_x": "k_x_N_m2", "E_tread": "E_tread_Pa",
              "G_t": "G_t_Pa"}
 REGIMES = ("cruising", "accelerating", "braking")
+#: Closest wear levels [mm] and most levels: the manifest keys levels by 6 significant digits.
+MIN_WEAR_SPACING_MM = 1e-3
+MAX_WEAR_LEVELS = 1000
 _RANGES = ("load_N", "pressure_kPa", "speed_kmh", "mu_s", "mu_d_over_mu_s", "unitire_n",
            "unitire_lambda", "unitire_skew", "zeta", "footprint_centre_ratio")
 
@@ -190,16 +193,24 @@ class SamplingPlan:
         return lo + u * (hi - lo)
 
     def _check_contact(self, tire, where):
-        """Simulate the softest corners (max load, min pressure) so that no shard fails later."""
+        """Simulate the hardest corners so that no shard fails later: the highest load at the lowest
+        pressure on the softest tyre, with the extreme slip ratios of both signs (and 0), both ends of the
+        speed, friction and wear ranges (a solve that does not converge raises RuntimeError)."""
         soft = {f: getattr(tire, f) * (1 - self.stiffness_variation_pct[f] / 100) for f in ("k_w", "E")}
-        wear = np.array([self.wear_levels_mm[0], self.wear_levels_mm[-1]]) * 1e-3
+        drawn = [r for r in self.regimes if r[1] > 0]
+        slips = (min(r[2] for r in drawn), 0.0, max(r[3] for r in drawn))
+        wear = (self.wear_levels_mm[0], self.wear_levels_mm[-1])
+        r = self.ranges
+        slip, speed, mu_s, ratio, wear = (g.ravel() for g in np.meshgrid(
+            slips, r["speed_kmh"], r["mu_s"], r["mu_d_over_mu_s"], wear, indexing="ij"))
         try:
-            simulate_batch(tire, self.ranges["load_N"][1], self.ranges["pressure_kPa"][0] * 1e3,
-                           self.ranges["speed_kmh"][1] / 3.6, 0.0, wear, n_angles=256, **soft)
-        except ValueError as err:
+            simulate_batch(tire, r["load_N"][1], r["pressure_kPa"][0] * 1e3, speed / 3.6, slip, wear * 1e-3,
+                           n_angles=256, mu_s=mu_s, mu_d=mu_s * ratio, **soft)
+        except (ValueError, RuntimeError) as err:
             raise ConfigError(
-                f"{where}.load_N.max = {self.ranges['load_N'][1]:g} N is too high for "
-                f"{where}.pressure_kPa.min = {self.ranges['pressure_kPa'][0]:g} kPa: {err}"
+                f"{where}.load_N.max = {r['load_N'][1]:g} N is too high for {where}.pressure_kPa.min = "
+                f"{r['pressure_kPa'][0]:g} kPa (slip ratios {slips[0]:g} to {slips[2]:g}): "
+                f"{str(err).splitlines()[0]}"
             ) from None
 
 
@@ -235,10 +246,20 @@ def wear_levels(cfg, key: str, tire: TireParameters) -> tuple:
         if len(set(levels)) != len(levels):
             raise ConfigError(f"{key}.values must not repeat a level, got {levels}")
         levels = sorted(levels)
+        if len(levels) > MAX_WEAR_LEVELS:
+            raise ConfigError(f"{key}.values: {len(levels)} levels, at most {MAX_WEAR_LEVELS}")
+        gaps = np.diff(levels)
+        if len(gaps) and gaps.min() < MIN_WEAR_SPACING_MM - 1e-9:
+            i = int(np.argmin(gaps))
+            raise ConfigError(f"{key}.values: levels {levels[i]!r} and {levels[i + 1]!r} mm are closer than "
+                              f"{MIN_WEAR_SPACING_MM:g} mm (the manifest and the splits tell levels apart to that)")
     else:
         lo, hi = value_range({"min": cfg["min"], "max": cfg["max"]}, key, 0)
         step = number(cfg["step"], f"{key}.step", 0, low_open=True)
         count = int(math.floor((hi - lo) / step + 1e-9)) + 1
+        if (count > 1 and step < MIN_WEAR_SPACING_MM - 1e-9) or count > MAX_WEAR_LEVELS:
+            raise ConfigError(f"{key}.step = {step:g} mm gives {count} levels from {lo:g} to {hi:g} mm: the step must "
+                              f"be >= {MIN_WEAR_SPACING_MM:g} mm and give at most {MAX_WEAR_LEVELS} levels")
         levels = [round(lo + i * step, 9) for i in range(count)]
     if levels[-1] >= l_mm:
         which = f"{key}.values" if cfg.get("values") is not None else f"{key}.max"

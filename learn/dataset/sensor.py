@@ -54,6 +54,8 @@ from .sensor_kernels import add_ramp, record
 __all__ = ["SensorModel", "SENSOR_LABEL_UNITS", "TRIGGERS"]
 
 _UE = 1e-6
+#: Largest gain error RMS [%]: the gain 1 + g stays positive unless a draw lies 10 sigma low.
+MAX_GAIN_ERROR_PCT = 10.0
 _UPSAMPLE = 4  # band-limited upsampling of the clean trace before time-domain interpolation
 _BLOCK = 1024  # traces per block in the time-domain path (bounds memory)
 #: Angle references of the stored traces (``sensor.trigger``; module doc).
@@ -114,7 +116,13 @@ class SensorModel:
         if trigger not in TRIGGERS:
             raise ConfigError(f"{where}.trigger = {trigger!r}: valid values are {', '.join(TRIGGERS)}")
         values = {k: number(cfg[k], f"{where}.{k}", 0.0, 1e6 if k.endswith("ue_rms") else 90.0)
-                  for k in sorted(keys - {"sample_rate_Hz"})}
+                  for k in sorted(keys - {"sample_rate_Hz", "gain_error_pct_rms"})}
+        g = number(cfg["gain_error_pct_rms"], f"{where}.gain_error_pct_rms", 0.0)
+        if g > MAX_GAIN_ERROR_PCT:
+            raise ConfigError(f"{where}.gain_error_pct_rms = {g:g} % must be in [0, {MAX_GAIN_ERROR_PCT:g}] %: "
+                              f"the gain 1 + g, g ~ N(0, {where}.gain_error_pct_rms), must stay positive, which "
+                              f"at {MAX_GAIN_ERROR_PCT:g} % needs a draw 10 sigma low")
+        values["gain_error_pct_rms"] = g
         rate = cfg["sample_rate_Hz"]
         if rate is not None:
             rate = number(rate, f"{where}.sample_rate_Hz", 0.0, 1e8, low_open=True)
@@ -127,7 +135,7 @@ class SensorModel:
                 if self.trigger == "passage" else "the contact centre (plus the trigger jitter)")
 
     def check_rate(self, max_revolution_Hz: float, min_revolution_Hz: float, n_modes: int,
-                   where: str = "sensor") -> None:
+                   where: str = "sensor", speed_key: str = "sampling.speed_kmh.min") -> None:
         """Require Nyquist for the model's highest harmonic at the fastest wheel.
 
         Parameters
@@ -136,6 +144,8 @@ class SensorModel:
             Extreme wheel revolution frequencies of the plan [Hz].
         n_modes : int
             Highest harmonic in the ring's strain [-].
+        speed_key : str
+            The config key of the plan's lowest speed (named when it is too low).
         """
         if self.sample_rate_Hz is None:
             return
@@ -147,8 +157,8 @@ class SensorModel:
             )
         if min_revolution_Hz <= 0 or self.sample_rate_Hz / min_revolution_Hz > 2e5:
             raise ConfigError(
-                f"{where}.sample_rate_Hz needs sampling.speed_kmh.min > 0 and at most 200,000 "
-                "samples per revolution; raise sampling.speed_kmh.min"
+                f"{where}.sample_rate_Hz needs {speed_key} > 0 and at most 200,000 "
+                f"samples per revolution; raise {speed_key}"
             )
 
     def gain_offset(self, z_gain, z_offset) -> tuple[np.ndarray, np.ndarray]:

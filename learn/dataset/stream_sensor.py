@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,10 +90,15 @@ class StreamModel:
         """``stream`` section (a mapping with ``enabled``, or true / false) -> model, None if off."""
         if cfg is None or cfg is False:
             return None
+        if cfg is not True and not isinstance(cfg, Mapping):  # 1, "yes": not taken for true
+            raise ConfigError(f"{where} must be true, false or a mapping of its keys, got {cfg!r}")
         cfg = {} if cfg is True else dict(cfg)
         keys = {f.name for f in dataclasses.fields(cls)}
         check_keys(cfg, where, set(), {"enabled", *keys})
-        if not cfg.pop("enabled", True):
+        enabled = cfg.pop("enabled", True)
+        if not isinstance(enabled, bool):  # a string such as "maybe" would be truthy
+            raise ConfigError(f"{where}.enabled must be true or false, got {enabled!r}")
+        if not enabled:
             return None
         rate = cfg.get("sample_rate_Hz")
         if rate is not None and sensor.sample_rate_Hz is not None and rate != sensor.sample_rate_Hz:

@@ -151,3 +151,24 @@ def test_bad_drive_config_names_the_key_before_any_work(tmp_path, override, key)
         run(cfg)
     assert "\n" not in str(err.value)
     assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize(("overrides", "key"), [
+    (["n_drives=1", "drive.duration_s=1", "seed=4"], "drive.min_speed_kmh"),  # the one drive stands still
+    (["drive.min_speed_kmh=100", "seed=7"], "drive.min_speed_kmh"),  # never that fast in 30 s
+    (["drive.max_speed_kmh=10", "drive.min_speed_kmh=20"], "drive.max_speed_kmh = 10 km/h must be above drive.min"),
+    (["cycle.names=[constant]", "cycle.weights=[1]", "cycle.constant_speed_kmh=20", "drive.min_speed_kmh=50"],
+     "drive.min_speed_kmh = 50 km/h must be below"),
+    (["sensor=sampled_10kHz", "drive.min_speed_kmh=0.1"], "raise drive.min_speed_kmh"),
+    (["stream.enabled=maybe"], "stream.enabled must be true or false"),  # a truthy string is not true
+    (["stream=1"], "stream must be true, false or a mapping"),
+    (["stream=yes"], "stream must be true, false or a mapping"),
+])
+def test_plans_without_a_revolution_and_bad_stream_switches_are_refused_by_name(tmp_path, overrides, key):
+    cfg = compose_drives_config([f"out_dir={tmp_path / 'd'}", "n_drives=2", "drive.duration_s=30",
+                                 "storage.n_angles=128", "workers=1", "progress=false", "mlflow.enabled=false",
+                                 *overrides])
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as err:
+        run(cfg)
+    assert "\n" not in str(err.value)
+    assert not (tmp_path / "d").exists()

@@ -199,3 +199,19 @@ def test_the_reader_reads_both_layouts(tiny_dataset, tiny_drive_dataset):
     rows = ds.drives()[3]
     np.testing.assert_array_equal(ds.strain[rows], np.asarray(ds.strain)[rows])  # fancy index = full read
     assert ds.strain[rows].shape == (len(rows), 256) and ds.labels.tyre_id.iloc[rows].eq(1).all()
+
+
+def test_a_shard_without_revolutions_keeps_the_categories_and_completes(tmp_path):
+    """Seed 0's drive 1 stands still for its 1 s: its shard has no rows, and parquet gives back its
+    categorical columns without categories; the dataset must still finish (data card, manifest)."""
+    out = tmp_path / "d"
+    run(compose_drives_config([f"out_dir={out}", "n_drives=2", "seed=0", "drive.duration_s=1",
+                               "storage.drives_per_shard=1", "storage.n_angles=128", "workers=1", "progress=false",
+                               "mlflow.enabled=false"]))
+    ds = open_dataset(out, verify=True)
+    assert [s["n_traces"] for s in ds.manifest["shards"]] == [1, 0] and (out / "datacard.md").is_file()
+    assert str(ds.labels.regime.dtype) == "category" and list(ds.labels.regime.cat.categories) == [
+        "cruising", "accelerating", "braking"]
+    for col in ("cycle", "driving_style", "vehicle_class", "wheel_position", "driven_axle", "pressure_state"):
+        assert str(ds.labels[col].dtype) == "category", col
+    assert verify_dataset(out) == []

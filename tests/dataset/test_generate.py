@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from learn.config import ConfigError
 from learn.data import open_dataset
 from learn.dataset.generate import compose_config, run
 from learn.dataset.storage import verify_dataset
@@ -166,3 +167,19 @@ def test_datacard_and_manifest(reference):
     card = (reference / "datacard.md").read_text()
     assert "| 6 | 4.76 |" in card and "figures/examples_by_wear.png" in card
     assert (reference / "figures/examples_by_wear.png").stat().st_size > 10_000
+
+
+def test_missing_plan_json_another_config_is_refused_without_writing(reference, tmp_path):
+    """Without plan.json the manifest still says what the directory holds: another seed is refused
+    before plan.json is written, so the dataset's own command still finds it complete."""
+    import shutil
+
+    out = tmp_path / "d"
+    shutil.copytree(reference, out)
+    (out / "plan.json").unlink()
+    with pytest.raises(ConfigError, match=r"different configuration \(seed: 7 -> 1\)"):
+        run(compose_config([f"out_dir={out}", "workers=1", *SMALL, "seed=1"]))
+    assert not (out / "plan.json").exists()
+    summary = run(compose_config([f"out_dir={out}", "workers=1", *SMALL]))
+    assert summary["status"] == "complete" and summary["generated"] == 0
+    assert data_files(out) == data_files(reference)

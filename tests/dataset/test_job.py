@@ -103,3 +103,29 @@ def test_tire_config_follows_the_physics_table_one_to_one():
 def test_paper_exact_tire_selects_the_paper_model():
     job, _ = build_job(compose_config(["tire=paper_exact"]))
     assert (job.tire.footprint, job.tire.tread_shear) == ("constant", "slip_only")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [  # converges at slip 0 and the top speed (the old check), not at the extreme slip ratios
+        (["sampling.load_N.min=9000", "sampling.load_N.max=9000", "sampling.pressure_kPa.min=10",
+          "sampling.pressure_kPa.max=10"], "sampling.load_N.max = 9000 N is too high for sampling.pressure_kPa.min"),
+        # levels that the manifest's 6-digit keys would merge, and plans of millions of levels
+        (["sampling.wear_levels_mm.values=[1.0000001,1.0000002]"], "sampling.wear_levels_mm.values"),
+        (["sampling.wear_levels_mm.step=1e-7"], "sampling.wear_levels_mm.step"),
+        (["sampling.wear_levels_mm.step=0.004"], "sampling.wear_levels_mm.step"),  # 1501 levels
+        (["sensor.gain_error_pct_rms=30"], "sensor.gain_error_pct_rms"),  # 1 + g < 0 for 1 trace in 3000
+    ],
+)
+def test_plans_that_would_fail_or_merge_later_are_refused_up_front(tmp_path, overrides, key):
+    cfg = compose_config([f"out_dir={tmp_path / 'd'}", "n_traces=8", "progress=false", *overrides])
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")) as err:
+        build_job(cfg)  # build_job, not run: with the old checks these would run (or hang) to the end
+    assert "\n" not in str(err.value)
+
+
+def test_close_but_distinct_wear_levels_are_kept():
+    job, _ = build_job(compose_config(["sampling.wear_levels_mm.values=[1,1.001]", "sampling.wear_levels_mm.step=1"]))
+    assert job.plan.wear_levels_mm == (1.0, 1.001)
+    job, _ = build_job(compose_config(["sampling.wear_levels_mm.max=0.999", "sampling.wear_levels_mm.step=0.001"]))
+    assert len(job.plan.wear_levels_mm) == 1000

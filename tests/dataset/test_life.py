@@ -11,7 +11,7 @@ import pytest
 from learn.config import ConfigError, to_container
 from learn.data import make_tiny_life_dataset, open_dataset
 from learn.dataset.drive_job import build_drive_job
-from learn.dataset.generate import compose_drives_config, compose_life_config
+from learn.dataset.generate import compose_drives_config, compose_life_config, run
 from learn.dataset.life import odometer_at_wear, wear_at_odometer
 from learn.dataset.life_job import build_life_job
 from learn.dataset.sampling import physics_inputs
@@ -117,3 +117,11 @@ def test_tiny_life_helper_and_data_card(tmp_path):
     manifest = json.loads((tmp_path / "d" / "manifest.json").read_text())
     assert manifest["layout"] == "life" and len(manifest["life"]["tyres"]) == 1
     assert ds.labels["drive_index"].min() == 0
+
+
+def test_a_life_without_a_revolution_is_refused_before_any_work(tmp_path):
+    """A 0.01 mm life is one drive; seed 7's stands still for its 30 s: nothing would be recorded."""
+    cfg = compose_life_config([f"out_dir={tmp_path / 'd'}", *TINY, "life.end_wear_mm=0.01", "n_tyres=1"])
+    with pytest.raises(ConfigError, match=r"drive\.min_speed_kmh = 5 km/h is never reached .* or n_tyres$"):
+        run(cfg)
+    assert not (tmp_path / "d").exists()
