@@ -216,7 +216,7 @@ def test_multirun_sweep_cli(tiny, tmp_path):
     cmd = [sys.executable, "scripts/train.py", "-m", "model=cnn,ridge,gpr", "experiment=tiny",
            *TINY_CNN[:0], f"data.path={tiny}", f"hydra.sweep.dir={tmp_path / 'multi'}",
            f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}",
-           "logger.mlflow.log_model=false"]
+           f"logger.mlflow.artifact_location={tmp_path / 'mlartifacts'}", "logger.mlflow.log_model=false"]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     runs = sorted((tmp_path / "multi").glob("*_*/metrics.json"))
@@ -229,7 +229,8 @@ def test_optuna_sweep_of_the_cnn(tiny, tmp_path):
     cmd = [sys.executable, "scripts/train.py", "-m", "experiment=cnn_optuna", "hydra.sweeper.n_trials=2",
            "hydra.sweeper.sampler.n_startup_trials=2", f"data.path={tiny}", "data.max_train_traces=200",
            "trainer.max_epochs=1", "trainer.enable_progress_bar=false", *TINY_CNN[:1],
-           f"hydra.sweep.dir={tmp_path / 'optuna'}", f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+           f"hydra.sweep.dir={tmp_path / 'optuna'}", f"logger.mlflow.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}",
+           f"logger.mlflow.artifact_location={tmp_path / 'mlartifacts'}"]  # not ./mlruns of the checkout
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     assert len(list((tmp_path / "optuna").glob("*_cnn/metrics.json"))) == 2
