@@ -16,7 +16,7 @@ from .conforming import window_half_length
 from .contact import brush_stress, project_on_ring, unitire_shape
 from .coupled import solve_kinematic
 from .coupled_contact import solve_conforming, start_halves
-from .footprint import A_MAX_OVER_R0, shape_factors, solve_contact_half_length
+from .footprint import A_MAX_OVER_R0, check_contact_fits, shape_factors, solve_contact_half_length
 from .ring import _dynamic_stiffness, _generalised_forces
 from .tread import radial_stiffness, shear_stiffness
 
@@ -30,14 +30,6 @@ def contact_window(p, c, nm):
     """Starting half-width [m] (B, 1) of the conforming contact's load grid (a cost, not the answer)."""
     l_cur = p["l"] - c["wear_m"]
     return window_half_length(p, c["load_N"], c["pressure_Pa"], p["R"] + 0.5 * p["h"] + l_cur, nm)
-
-
-def _too_long(c, bad):
-    """The one-line error of a load that the pressure cannot carry on a contact below 0.45 R0."""
-    i = int(np.flatnonzero(bad[:, 0])[0])
-    raise ValueError(f"load_N too high for pressure_Pa: the contact would exceed {A_MAX_OVER_R0} times the outer "
-                     f"radius (load_N={c['load_N'][i, 0]:g}, pressure_Pa={c['pressure_Pa'][i, 0]:g}); lower the "
-                     "load or raise the pressure")
 
 
 def solve_block(p, c, nm, load_grid, window_scale=1.0):
@@ -57,13 +49,11 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
     B = Fz.shape[0]
     if p["contact"] == "conforming":
         a_win = window_scale * window_half_length(p, Fz, pressure, R0, nm)
-        if np.any(a_win >= A_MAX_OVER_R0 * R0 * WINDOW_GROWTH):
-            _too_long(c, a_win >= A_MAX_OVER_R0 * R0 * WINDOW_GROWTH)
+        check_contact_fits(Fz, pressure, a_win >= A_MAX_OVER_R0 * R0 * WINDOW_GROWTH)
         sol = solve_conforming(p, c, h, l_cur, R0, nm, 0.7 * a_win, start_halves(a_win, p["R"], h))
         key = sol["key"]
         a = 0.5 * (sol["x_le"] - sol["x_te"])
-        if np.any((a >= A_MAX_OVER_R0 * R0) & ~sol["overflow"][:, None]):
-            _too_long(c, (a >= A_MAX_OVER_R0 * R0) & ~sol["overflow"][:, None])
+        check_contact_fits(Fz, pressure, (a >= A_MAX_OVER_R0 * R0) & ~sol["overflow"][:, None])
         compliance = 1.0 / radial_stiffness(p, l_cur)
         out = {"q_z": sol["q_z"], "tau": sol["tau"], "sliding": sol["slide"], "C": sol["C"], "a": a,
                "deflection": sol["rho"], "rolling_radius": sol["rolling_radius"], "omega": sol["omega"],

@@ -108,7 +108,7 @@ def _first_point(prob, failed) -> str:
     """The operating point of the first trace in ``failed``, for the error message ('' if unknown)."""
     b = int(np.flatnonzero(failed)[0])
     named = {"load_N": getattr(prob, "Fz", None), "speed_mps": getattr(prob, "V", None),
-             "slip_ratio": getattr(prob, "kappa", None), "tread_depth_m": getattr(prob, "l_cur", None)}
+             "slip_ratio": getattr(prob, "kappa", None)}
     parts = [f"{k}={float(np.ravel(v)[b] if np.size(v) > 1 else np.ravel(v)[0]):.6g}" for k, v in named.items()
              if v is not None and np.size(v) > 0]
     return f", e.g. {', '.join(parts)}" if parts else ""

@@ -194,10 +194,16 @@ def solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
             break
     else:
         raise RuntimeError("contact half-length fixed point did not converge")
-    bad = np.broadcast_to(a >= A_MAX_OVER_R0 * R0 * (1 - 1e-9), np.shape(Fz))
+    check_contact_fits(Fz, pressure, a >= A_MAX_OVER_R0 * R0 * (1 - 1e-9))
+    return a
+
+
+def check_contact_fits(load_N, pressure_Pa, too_long) -> None:
+    """The one-line error, naming the first such trace's load and pressure, where ``too_long`` (any
+    shape broadcasting with the load) marks a contact beyond A_MAX_OVER_R0 of the outer radius."""
+    bad = np.broadcast_to(too_long, np.shape(load_N))
     if np.any(bad):
         i = np.flatnonzero(bad)[0]
-        at = np.ravel(Fz)[i], np.ravel(np.broadcast_to(pressure, np.shape(Fz)))[i]
+        at = np.ravel(load_N)[i], np.ravel(np.broadcast_to(pressure_Pa, np.shape(load_N)))[i]
         raise ValueError(f"load_N too high for pressure_Pa: the contact would exceed {A_MAX_OVER_R0} times the outer "
                          f"radius (load_N={at[0]:g}, pressure_Pa={at[1]:g}); lower the load or raise the pressure")
-    return a
