@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from ..config import ConfigError
+from ..config import ConfigError, integer
 from ..dataset.reader import open_dataset
 from ..targets import TARGETS
 from .splits import SplitIndices, WearLevelSplit
@@ -148,11 +148,9 @@ class WearDataModule(L.LightningDataModule):
             raise ConfigError(f"data.batch_size must be an integer >= 1, got {batch_size!r}")
         if int(num_workers) != num_workers or num_workers < 0:
             raise ConfigError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
-        if max_train_traces is not None and (isinstance(max_train_traces, bool) or not isinstance(
-                max_train_traces, int) or max_train_traces < 2):
-            raise ConfigError(f"data.max_train_traces must be an integer >= 2 or null, got {max_train_traces!r}")
-        if isinstance(norm_traces, bool) or not isinstance(norm_traces, int) or norm_traces < 2:  # a std needs 2
-            raise ConfigError(f"data.norm_traces must be an integer >= 2, got {norm_traces!r}")
+        if max_train_traces is not None:
+            integer(max_train_traces, "data.max_train_traces", 2)  # or null: every trace
+        integer(norm_traces, "data.norm_traces", 2)  # a standard deviation needs two
         self.path = str(path)
         self.split = split
         self.batch_size = int(batch_size)

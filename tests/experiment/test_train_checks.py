@@ -22,8 +22,8 @@ BAD = {
     "model=ridge model.learning_curve_fractions=[1.5]": "model.learning_curve_fractions must lie in (0, 1), got 1.5",
     "model=gbt model.estimator.max_leaf_nodes=1": "model.estimator.max_leaf_nodes must be an integer >= 2, got 1",
     "model.module.optimizer.lr=-1": "model.module.optimizer.lr must lie in (0, inf], got -1",
-    "data.norm_traces=0": "data.norm_traces must be an integer >= 2, got 0",
-    "data.norm_traces=1": "data.norm_traces must be an integer >= 2, got 1",  # a std needs two traces
+    "data.norm_traces=0": "data.norm_traces must be >= 2, got 0",
+    "data.norm_traces=1": "data.norm_traces must be >= 2, got 1",  # a std needs two traces
     # the named sets must be what splits.py says they are (the tiny data: levels 0 to 6 mm)
     "split.heldout.interpolation=[0.0]": "split.heldout.interpolation levels [0.0] mm must lie inside the "
                                          "training range (0.5, 5.5) mm",
