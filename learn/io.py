@@ -27,6 +27,8 @@ import os
 import re
 import secrets
 import socket
+import zipfile
+import zlib
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
@@ -36,7 +38,11 @@ from .config import UserError
 
 __all__ = ["atomic_write", "is_temp_file", "temp_target", "remove_temp_files", "write_json", "read_json",
            "json_default", "sha256_file", "flatten", "package_version", "provenance", "TEMP_SUFFIX",
-           "FileLock", "LockedError"]
+           "FileLock", "LockedError", "CORRUPT_ARCHIVE_ERRORS"]
+
+#: What reading a corrupted ``.npz`` member raises (zlib.error: bad deflated data), for the readers
+#: that turn it into a one-line refusal.
+CORRUPT_ARCHIVE_ERRORS = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
 
 #: Suffix of every temporary file :class:`atomic_write` makes.
 TEMP_SUFFIX = ".tmp"

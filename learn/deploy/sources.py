@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import UserError
+from ..io import CORRUPT_ARCHIVE_ERRORS as _CORRUPT
 from ..targets import KNOWN_INPUTS, TARGETS
 
 __all__ = ["PredictInputError", "InputSource", "open_inputs", "read_columns", "strain_columns", "INPUT_SUFFIXES"]
@@ -28,8 +29,6 @@ INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
 
 _PER_TRACE = ("strain", *KNOWN_INPUTS, *TARGETS)  # arrays read batch by batch
 _NPY_MAGIC = b"\x93NUMPY"
-#: What a corrupted member raises while it is read (zlib.error: bad deflated data).
-_CORRUPT = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
 
 
 class PredictInputError(UserError, ValueError):

@@ -16,7 +16,6 @@ or no usable revolution (e.g. all clipped at the ADC range).
 from __future__ import annotations
 
 import zipfile
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import UserError
+from ..io import CORRUPT_ARCHIVE_ERRORS as _CORRUPT
 from ..targets import MAX_ABS_STRAIN, PHYSICAL_LIMITS
 from .segment import REASONS, FrontEnd, Segmented
 from .settings import FrontEndSettings
@@ -35,8 +35,6 @@ __all__ = ["RecordingError", "Recording", "is_recording", "open_recordings", "se
 MIN_RATE_HZ = 2000.0
 CHUNK = 1 << 18
 _MAGIC = b"\x93NUMPY"
-#: What a corrupted member raises while it is read (zlib.error: bad deflated data).
-_CORRUPT = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
 
 
 class RecordingError(UserError, ValueError):
