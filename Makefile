@@ -11,11 +11,13 @@ ifndef TREADWEAR_JOB_ID
 export TREADWEAR_JOB_ID := $(shell date +%Y%m%d-%H%M%S)-make$(shell echo $$$$)
 endif
 
-# Every extra, at the exact versions of constraints.txt (README, "Installs").
+# Every extra, at the exact versions of constraints.txt (README, "Installs"), then the numba kernels
+# compiled once (else every test and generation worker of a fresh checkout compiles them).
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[train,export,cluster,sweep,dev]'
+	$(BIN)/python scripts/compile_kernels.py
 	touch $(STAMP)
 
 setup: $(STAMP)
