@@ -44,6 +44,7 @@ def ds(made):
     return open_dataset(made[0])
 
 
+@pytest.mark.slow  # the script with two worker processes and MLflow: `make test-slow`
 def test_entry_point_same_bytes_for_two_workers_and_mlflow_lineage(made, tmp_path):
     import mlflow
 

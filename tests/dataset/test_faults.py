@@ -23,6 +23,8 @@ from tests.helpers import ROOT
 from tests.helpers.fs import mount_namespaces, run_on_tmpfs
 
 SCRIPT = str(ROOT / "scripts/generate.py")
+#: The real-process cases (a generation with its workers, signals, several writers): `make test-slow`.
+SLOW = pytest.mark.slow
 # 64 traces of 512 angles per shard; n_traces picks the number of shards.
 SMALL = ["storage.shard_size=64", "storage.n_angles=512", "seed=7", "progress=false", "mlflow.enabled=false"]
 
@@ -80,6 +82,7 @@ def test_enospc_while_preallocating_is_a_clean_error(tmp_path, monkeypatch):
 
 
 @pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm (user and mount namespaces)")
+@SLOW
 def test_full_small_file_system_with_workers(tmp_path):
     """Case 3 for real: a 700 kB tmpfs, two workers. One error line (no BrokenProcessPool, no
     traceback), exit 2, no temporary file left to keep the disk full, complete shards kept."""
@@ -118,6 +121,7 @@ def _wait_for(predicate, proc, seconds=120):
         time.sleep(0.003)
 
 
+@SLOW
 def test_a_worker_killed_by_sigbus_is_reported(tmp_path):
     """Case 3: a worker dying of SIGBUS (what a full disk under a memory map does) gives one line
     naming the signal, the shards and the directory; the run's temporary files are removed."""
@@ -158,6 +162,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+@SLOW
 def test_killing_the_parent_kills_its_workers(tmp_path):
     """Case 7: after kill -9 of the parent its workers are gone within seconds and commit nothing."""
     out = tmp_path / "d"
@@ -198,6 +203,7 @@ except Exception as exc:
 """
 
 
+@SLOW
 def test_concurrent_writers_on_one_out_dir(tmp_path):
     """Case 5: three writers (two seeds) released together on one out_dir. One makes the dataset,
     the others are refused cleanly (locked, or another configuration); nothing is mixed; later,

@@ -119,6 +119,7 @@ def test_verify_catches_a_corrupted_shard(reference, tmp_path):
     assert sha256_file(shard) == sha256_file(reference / "shard-00001.strain.npy")
 
 
+@pytest.mark.slow  # submitit's job processes: `make test-slow`
 def test_submitit_launcher_shard_jobs(reference, tmp_path):
     """The cluster path: one submitit job per shard (local executor), then finalise."""
     out = tmp_path / "d"

@@ -1,9 +1,10 @@
 """Fixtures of the experiment tests, each built once per test run.
 
 ``tiny``: a real generated dataset of 520 traces. ``drive_life``: one drive evaluation of a tiny
-NLL CNN with a life dataset (report sections ``drives`` and ``life``) and its export; used by
-test_drives.py and test_life.py, whose tests share one xdist worker (``xdist_group``) so that it
-is made once."""
+NLL CNN with a life dataset (report sections ``drives`` and ``life``); ``drive_life_export``: its
+export. Used by test_drives.py and test_life.py, whose tests share one xdist worker
+(``xdist_group``) so that each is made once; the tests of the export are end-to-end ones of
+`make test-slow`."""
 
 import pytest
 from omegaconf import open_dict
@@ -23,12 +24,10 @@ def tiny(tmp_path_factory):
 @pytest.fixture(scope="session")
 def drive_life(tiny, tmp_path_factory):
     """Drive data (:data:`DRIVES`), a life dataset of 6 other tyres, a tiny NLL CNN trained on ``tiny``,
-    ``evaluate`` with ``drives.path`` (report length 300 s) and ``life.path``, and ``export_run`` of
-    its ``latest`` dir: a dict of ``tmp`` (the root), ``drives``, ``life``, ``latest``, ``report``
-    (evaluate's return value), ``export`` (the export dir) and ``export_summary``."""
+    ``evaluate`` with ``drives.path`` (report length 300 s) and ``life.path``: a dict of ``tmp`` (the
+    root), ``drives``, ``life``, ``latest`` and ``report`` (evaluate's return value)."""
     from learn.data import make_tiny_life_dataset
     from learn.dataset.generate import compose_drives_config, run
-    from learn.deploy.export_run import export_run
     from learn.experiment.evaluate import evaluate
     from tests.helpers.training import _cfg, _train
 
@@ -46,8 +45,15 @@ def drive_life(tiny, tmp_path_factory):
         cfg.hydra = None
     cfg.paths.output_dir = str(tmp / "evaluate")
     report = evaluate(cfg)
-    out = tmp / "export"
-    summary = export_run(latest, out, registry=None, n_parity=16, quantize=False, tolerance={
+    return {"tmp": tmp, "drives": drives, "life": life, "latest": latest, "report": report}
+
+
+@pytest.fixture(scope="session")
+def drive_life_export(drive_life):
+    """``export_run`` of ``drive_life``'s ``latest`` dir: (the export dir, its summary)."""
+    from learn.deploy.export_run import export_run
+
+    out = drive_life["tmp"] / "export"
+    summary = export_run(drive_life["latest"], out, registry=None, n_parity=16, quantize=False, tolerance={
         "tread_depth_mm": 1e-3, "load_N": 0.5}, log=lambda *_: None)
-    return {"tmp": tmp, "drives": drives, "life": life, "latest": latest, "report": report, "export": out,
-            "export_summary": summary}
+    return out, summary

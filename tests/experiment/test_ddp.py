@@ -25,8 +25,9 @@ from tests.helpers.ddp import rank_shards
 from tests.helpers.mlflow_store import seed_store
 from tests.helpers.training import TINY_CNN, _cfg, _train
 
-#: One worker runs this module: its fixture is set up once (pyproject: --dist loadgroup).
-pytestmark = pytest.mark.xdist_group("ddp")
+#: One worker runs this module: its fixture is set up once (pyproject: --dist loadgroup). Three
+#: processes that each import the training stack: `make test-slow` (CI runs it after `make test`).
+pytestmark = [pytest.mark.xdist_group("ddp"), pytest.mark.slow]
 N_TRAIN, BATCH = 256, 32  # per rank: 128 traces, 4 batches; 4 optimiser steps of 64 traces
 COMMON = [*TINY_CNN, f"data.max_train_traces={N_TRAIN}", f"data.batch_size={BATCH}", "torch_threads=1"]
 #: Trained weights of the DDP run vs the one-process run [weight units]: room for float32

@@ -92,8 +92,9 @@ def test_no_heldout_drive_reaches_calibration(evaluated, drives):
     assert Path(runs["drive_dir"]).name == "drive"
 
 
-def test_drive_export_and_per_drive_predictions(drive_life, tmp_path, capsys):
-    out, summary = drive_life["export"], drive_life["export_summary"]
+@pytest.mark.slow  # the export of the evaluated runs: `make test-slow`
+def test_drive_export_and_per_drive_predictions(drive_life_export, tmp_path, capsys):
+    out, summary = drive_life_export
     assert summary["drive"]["parity_mm"] < 1e-3
     card = json.loads((out / "drive.card.json").read_text())
     assert card["kind"] == "drive" and "validity_range" in card

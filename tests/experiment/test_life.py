@@ -64,8 +64,9 @@ def test_life_tyres_never_reach_fitting(data, tmp_path):
     assert not set(calib) & set(scored) and len(calib) == 5 and len(scored) == 5
 
 
-def test_export_and_tracked_predictions_resume_like_one_pass(drive_life, tmp_path, capsys):
-    out, summary = drive_life["export"], drive_life["export_summary"]
+@pytest.mark.slow  # the export of the evaluated runs: `make test-slow`
+def test_export_and_tracked_predictions_resume_like_one_pass(drive_life_export, tmp_path, capsys):
+    out, summary = drive_life_export
     assert (out / "tracker.json").is_file() and summary["tracker"]["sample"].endswith("heldout_life_sample.npz")
     with np.load(out / "heldout_life_sample.npz") as z:
         arrays = {k: z[k] for k in z.files}
