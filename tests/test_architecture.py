@@ -121,3 +121,13 @@ def test_the_apps_import_no_training_stack():
             f"print(sorted(m for m in {heavy!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_evaluation_and_export_never_import_lightning():
+    """Only training needs Lightning: evaluation (drives, lives, streams included) and the export
+    load the saved models with plain torch, so that they do not pay its import (about 4 s here)."""
+    mods = ("learn.experiment.evaluate", "learn.experiment.drive_report", "learn.experiment.life",
+            "learn.experiment.streams", "learn.deploy.export_run")
+    code = f"import sys; import {', '.join(mods)}; print('lightning' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "False"

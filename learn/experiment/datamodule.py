@@ -19,40 +19,18 @@ padded with its first traces. ``batch_size`` is per process: the optimiser step 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import lightning as L
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..config import ConfigError, integer
-from ..dataset.reader import open_dataset
 from ..targets import TARGETS
+from .inputs import open_checked
 from .splits import SplitIndices, WearLevelSplit
 
 __all__ = ["TraceDataset", "WearDataModule", "open_checked"]
 
-_REQUIRED_LABELS = ("wear_mm", "tread_depth_mm", "load_N", "pressure_kPa", "speed_kmh", "slip_ratio")
-
-
-def open_checked(path, verify: bool = False):
-    """``open_dataset(path, verify)`` plus a check of the label columns the learning code needs.
-
-    ``verify``: the checksums of every file, once per dataset (``data.verify_checksums``).
-    """
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"data.path {str(path)!r} does not exist; generate it with "
-                         "`python scripts/generate.py out_dir=...`")
-    ds = open_dataset(path, verify=verify)
-    missing = [c for c in _REQUIRED_LABELS if c not in ds.labels.columns]
-    if missing:
-        raise ConfigError(f"dataset {path} labels lack column(s) {missing}")
-    if ds.strain.ndim != 2 or ds.strain.shape[0] != len(ds.labels):
-        raise ConfigError(f"dataset {path}: strain shape {ds.strain.shape} does not match "
-                         f"{len(ds.labels)} label rows")
-    return ds
 
 
 def _collate(batch):

@@ -24,13 +24,12 @@ from .. import tracking
 from ..config import ConfigError
 from ..io import atomic_write
 from ..models.artifacts import JobDir, RunDir, load_predictor
-from .datamodule import open_checked
 from .figures import copy_figures, gather_figures
+from .inputs import open_checked, run_dir_of
 from .metrics import CONTEXT_COLUMNS, prediction_frame, summarise
 from .report import summary_table, write_report
 from .schema import EvaluateConfig, check
 from .splits import WearLevelSplit
-from .train import run_dir_of
 
 __all__ = ["evaluate", "run_predictions", "SHORTFALL_NOTES"]
 

@@ -20,7 +20,6 @@ import lightning as L
 import numpy as np
 import pandas as pd
 import torch
-from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
@@ -30,6 +29,7 @@ from ..io import atomic_write, write_json
 from ..models.artifacts import RunDir
 from .figures import training_figures
 from .fit import FAMILIES
+from .inputs import run_dir_of
 from .metrics import prediction_frame, summarise
 from .plots import error_by_wear_plot, learning_curve_plot, parity_plot
 from .report import write_report
@@ -39,13 +39,6 @@ from .splits import wear_levels_mm
 __all__ = ["train", "run_dir_of", "check_no_leak", "RunOpener"]
 
 log = logging.getLogger(__name__)
-
-
-def run_dir_of(cfg: DictConfig) -> Path:
-    """Hydra's output dir (Hydra 1.3 does not chdir); ``paths.output_dir`` outside Hydra."""
-    if HydraConfig.initialized():
-        return Path(HydraConfig.get().runtime.output_dir)
-    return Path(cfg.paths.output_dir)
 
 
 def _peak_memory_MB() -> float:
