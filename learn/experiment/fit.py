@@ -51,16 +51,16 @@ class Fitted:
 class _History(L.Callback):
     """Per-epoch train / val metrics for the learning-curve figure, one row per epoch.
 
-    Lightning runs the epoch's validation (``on_validation_epoch_end``) before it reduces the
-    epoch's train metrics, so a row read there holds the previous epoch's train/*: the val/*
-    metrics are kept there and the row is written in ``on_train_epoch_end``, once both are there.
+    Lightning runs the epoch's validation before the epoch ends: the val/* metrics (logged by the
+    module in its ``on_validation_epoch_end``, which runs after the callbacks') are kept at
+    ``on_validation_end`` and the row is written in ``on_train_epoch_end``, once both are there.
     """
 
     def __init__(self):
         self.rows = []
         self._val = {}
 
-    def on_validation_epoch_end(self, trainer, pl_module):
+    def on_validation_end(self, trainer, pl_module):
         if not trainer.sanity_checking:
             self._val = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
 

@@ -5,6 +5,12 @@
 deviation per prediction. The epoch RMSEs [target units] are accumulated by ``torchmetrics``
 over every sample of the epoch (the root of the epoch's mean squared error, not a mean of
 per-batch RMSEs) and synchronised across processes under DDP.
+
+Each stage's loss and RMSEs are logged once per epoch, not at every step (one ``self.log`` costs
+about 1.4 ms, 12 % of a training epoch of the default CNN for three per step): the training
+epoch's at its last batch, so that callbacks read them at the epoch's end (Lightning calls the
+callbacks' ``on_train_epoch_end`` before the module's), the validation epoch's in
+``on_validation_epoch_end``.
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ class WearCNN(L.LightningModule):
         # ("train" is an nn.Module method, so the stage is a key prefix, not a nested dict.)
         self.rmse = nn.ModuleDict({f"{stage}_{name}": MeanSquaredError(squared=False)
                                    for stage in ("train", "val") for name in _RMSE_NAMES})
+        self._loss_sums: dict = {}  # stage -> (sum of batch loss x batch size, traces) of the epoch so far
 
     def forward(self, strain, pressure_kPa, speed_kmh):
         return self.net(strain, pressure_kPa, speed_kmh)
@@ -65,23 +72,41 @@ class WearCNN(L.LightningModule):
         else:
             per = 0.5 * (log_var + sq * torch.exp(-log_var) + math.log(2 * math.pi))
         loss = (per.mean(0) * self.target_weights).sum() / self.target_weights.sum()
-        # Epoch means, reduced over DDP processes once per epoch (no per-step communication).
-        self.log(f"{stage}/loss", loss, prog_bar=True, on_epoch=True, on_step=False,
-                 batch_size=y.shape[0], sync_dist=True)
+        total, n = self._loss_sums.get(stage, (0.0, 0))
+        self._loss_sums[stage] = (total + loss.detach().double() * y.shape[0], n + y.shape[0])
         pred = (mu.detach() * net.target_std + net.target_mean).float()
         for i, name in enumerate(_RMSE_NAMES):
-            metric = self.rmse[f"{stage}_{name}"]
-            metric.update(pred[:, i], batch["targets"][:, i].float())
-            # Logging the metric object lets Lightning compute (and sync) it at epoch end.
-            self.log(f"{stage}/{name}", metric, on_epoch=True, on_step=False,
-                     prog_bar=stage == "val" and i == 0)
+            self.rmse[f"{stage}_{name}"].update(pred[:, i], batch["targets"][:, i].float())
         return loss
 
+    def _log_epoch(self, stage):
+        """The epoch's mean loss (over its traces, then over DDP processes) and RMSEs (torchmetrics
+        syncs them over the processes), logged once; a no-op when nothing was accumulated."""
+        total, n = self._loss_sums.pop(stage, (None, 0))
+        if n == 0:
+            return
+        self.log(f"{stage}/loss", (total / n).float(), prog_bar=True, on_epoch=True, on_step=False,
+                 batch_size=1, sync_dist=True)
+        for i, name in enumerate(_RMSE_NAMES):
+            metric = self.rmse[f"{stage}_{name}"]
+            self.log(f"{stage}/{name}", metric.compute(), on_epoch=True, on_step=False, batch_size=1,
+                     prog_bar=stage == "val" and i == 0)
+            metric.reset()
+
     def training_step(self, batch, batch_idx):
-        return self._step(batch, "train")
+        loss = self._step(batch, "train")
+        if batch_idx == self.trainer.num_training_batches - 1:  # the epoch's last batch (see module doc)
+            self._log_epoch("train")
+        return loss
+
+    def on_train_epoch_end(self):  # an epoch stopped before its last batch (max_steps)
+        self._log_epoch("train")
 
     def validation_step(self, batch, batch_idx):
         return self._step(batch, "val")
+
+    def on_validation_epoch_end(self):
+        self._log_epoch("val")
 
     def predict_step(self, batch, batch_idx):
         mean, std = self.net.predict_physical(batch["strain"], batch["pressure_kPa"], batch["speed_kmh"])
