@@ -99,7 +99,10 @@ print(json.dumps({{"rc": p.returncode, "stderr": p.stderr, "names": names,
     res = run_on_tmpfs(mnt, code, size="700k")
     assert res["rc"] == 2, res["stderr"]
     lines = [line for line in res["stderr"].splitlines() if line.startswith("error:")]
-    assert len(lines) == 1 and f"not enough free space in {mnt}/d for shard" in lines[0], res["stderr"]
+    # Which clean error comes depends on the workers' timing: the free-space check before a shard,
+    # or ENOSPC while a worker writes one that another worker's writes no longer leave room for.
+    assert len(lines) == 1 and (f"not enough free space in {mnt}/d for shard" in lines[0]
+                                or f"disk full in {mnt}/d while writing shard" in lines[0]), res["stderr"]
     assert "Traceback" not in res["stderr"] and "BrokenProcessPool" not in res["stderr"]
     assert not [n for n in res["names"] if temp_target(Path(n))], res["names"]
     assert "manifest.json" not in res["names"] and 1 <= sum(n.endswith(".json") and n.startswith("shard")
