@@ -59,6 +59,7 @@ def test_other_seed_gives_other_data(reference, tmp_path):
     assert not np.array_equal(a, b)
 
 
+@pytest.mark.slow  # kill -9 of the real script: `make test-slow` (in-process crashes: below)
 def test_killed_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     """SMALL's 12 shards, the run killed once 2 are recorded (a wide window: 10 more to make)."""
     out = tmp_path / "d"
