@@ -81,33 +81,55 @@ def test_enospc_while_preallocating_is_a_clean_error(tmp_path, monkeypatch):
     assert not _temps(out) and not list(out.glob("shard-00001*"))
 
 
-@pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm (user and mount namespaces)")
-@SLOW
-def test_full_small_file_system_with_workers(tmp_path):
-    """Case 3 for real: a 700 kB tmpfs, two workers. One error line (no BrokenProcessPool, no
-    traceback), exit 2, no temporary file left to keep the disk full, complete shards kept."""
+def _generate_on_tmpfs(tmp_path, workers: int, command: list[str]) -> tuple[Path, dict]:
+    """``command`` (a generation's interpreter arguments) on a 700 kB tmpfs: (mount point, the
+    exit status, stderr, the out_dir's file names, the bytes used on the tmpfs and their sizes)."""
     mnt = tmp_path / "mnt"
     code = f"""
 import json, os, shutil, subprocess, sys
-p = subprocess.run([sys.executable, {SCRIPT!r}, "out_dir={mnt}/d", "workers=2", "n_traces=768",
-                    *{SMALL!r}, "hydra.run.dir={tmp_path}/h"], capture_output=True, text=True)
+p = subprocess.run([sys.executable, *{command!r}, "out_dir={mnt}/d", "workers={workers}", "n_traces=768",
+                    *{SMALL!r}, "hydra.run.dir={tmp_path}/h"], capture_output=True, text=True, cwd={str(ROOT)!r})
 names = sorted(os.listdir("{mnt}/d"))
 print(json.dumps({{"rc": p.returncode, "stderr": p.stderr, "names": names,
                   "used": shutil.disk_usage("{mnt}").used,
                   "sizes": sum(os.path.getsize(os.path.join("{mnt}/d", n)) for n in names)}}))
 """
-    res = run_on_tmpfs(mnt, code, size="700k")
+    return mnt, run_on_tmpfs(mnt, code, size="700k")
+
+
+def _assert_one_clean_disk_error(res: dict, messages: tuple[str, ...]) -> None:
+    """One error line that starts with one of ``messages`` (no BrokenProcessPool, no traceback),
+    exit 2, no temporary file left to keep the disk full, complete shards kept, no manifest."""
     assert res["rc"] == 2, res["stderr"]
     lines = [line for line in res["stderr"].splitlines() if line.startswith("error:")]
-    # Which clean error comes depends on the workers' timing: the free-space check before a shard,
-    # or ENOSPC while a worker writes one that another worker's writes no longer leave room for.
-    assert len(lines) == 1 and (f"not enough free space in {mnt}/d for shard" in lines[0]
-                                or f"disk full in {mnt}/d while writing shard" in lines[0]), res["stderr"]
+    assert len(lines) == 1 and lines[0].startswith(messages), res["stderr"]
     assert "Traceback" not in res["stderr"] and "BrokenProcessPool" not in res["stderr"]
     assert not [n for n in res["names"] if temp_target(Path(n))], res["names"]
     assert "manifest.json" not in res["names"] and 1 <= sum(n.endswith(".json") and n.startswith("shard")
                                                             for n in res["names"]) < 12
     assert res["used"] <= res["sizes"] + 64 * 1024  # nothing hidden (sparse temps) keeps it full
+
+
+@pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm (user and mount namespaces)")
+@SLOW
+def test_full_small_file_system_with_workers(tmp_path):
+    """Case 3 for real: a 700 kB tmpfs, two workers. Which clean error comes depends on the workers'
+    timing: the free-space check before a shard, or ENOSPC while a worker writes one that the
+    other worker's writes no longer leave room for (the next test makes that path certain)."""
+    mnt, res = _generate_on_tmpfs(tmp_path, 2, [SCRIPT])
+    _assert_one_clean_disk_error(res, (f"error: not enough free space in {mnt}/d for shard",
+                                       f"error: disk full in {mnt}/d while writing shard"))
+
+
+@pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm (user and mount namespaces)")
+@SLOW
+def test_enospc_on_a_real_full_file_system_is_one_clean_line(tmp_path):
+    """Case 3, the other path for real: with the free-space checks off, the 700 kB tmpfs fills up
+    while a shard is written (its labels' parquet or its arrays): the same clean end."""
+    off = ("import sys, learn.dataset.storage as s; s.check_free_space = lambda *a, **k: None; "
+           "sys.argv = ['generate', *sys.argv[1:]]; from learn.apps.generate import main; main()")
+    mnt, res = _generate_on_tmpfs(tmp_path, 1, ["-c", off])
+    _assert_one_clean_disk_error(res, (f"error: disk full in {mnt}/d while writing shard",))
 
 
 def _start(out, tmp_path, *extra):
