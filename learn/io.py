@@ -1,4 +1,4 @@
-"""Files that are never half-written, JSON, hashing, provenance: the one home of each.
+"""Files that are never half-written, JSON, hashing, provenance, skops: the one home of each.
 
 Every file the project writes goes through :class:`atomic_write`: the bytes go to a temporary
 file in the target's directory, named ``.<name>.<pid>.<random>.tmp<suffix>`` (unique across
@@ -27,6 +27,7 @@ import os
 import re
 import secrets
 import socket
+import sys
 import zipfile
 import zlib
 from collections.abc import Callable, Iterable, Mapping
@@ -38,7 +39,7 @@ from .config import UserError
 
 __all__ = ["atomic_write", "is_temp_file", "temp_target", "remove_temp_files", "write_json", "read_json",
            "json_default", "sha256_file", "flatten", "package_version", "provenance", "TEMP_SUFFIX",
-           "FileLock", "LockedError", "CORRUPT_ARCHIVE_ERRORS"]
+           "FileLock", "LockedError", "CORRUPT_ARCHIVE_ERRORS", "skops_io"]
 
 #: What reading a corrupted ``.npz`` member raises (zlib.error: bad deflated data), for the readers
 #: that turn it into a one-line refusal.
@@ -273,3 +274,31 @@ def provenance() -> dict:
             "git_dirty": None if status is None else bool(status),
             "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "pandas": pd.__version__}
+
+
+class _NoTorch:
+    """A meta-path finder under which ``import torch`` fails (see :func:`skops_io`)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "torch":
+            raise ImportError("torch is kept out of skops's scan of scikit-learn")
+        return None
+
+
+def skops_io():
+    """``skops.io``, imported without torch in a process that has not loaded it.
+
+    skops lists its trusted types by importing every module of scikit-learn, among them an
+    array-API shim that imports torch: 1.5-2 s of every feature model's training, evaluation and
+    serving here. The shim holds no estimator, so the trusted types come out the same (a test
+    compares them with a scan that imports torch)."""
+    if "skops.io" not in sys.modules and "torch" not in sys.modules:
+        blocker = _NoTorch()
+        sys.meta_path.insert(0, blocker)
+        try:
+            import skops.io
+        finally:
+            sys.meta_path.remove(blocker)
+    import skops.io
+
+    return skops.io

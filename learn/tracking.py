@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import ConfigError
-from .io import atomic_write, flatten
+from .io import atomic_write, flatten, skops_io
 
 __all__ = ["DEFAULT_TRACKING_URI", "JOB_ID_ENV", "new_job_id", "job_tags", "tracking_uri", "check_store",
            "experiment_id", "mlflow_run", "params", "lightning_logger", "mlflow_dataset", "log_dataset_input",
@@ -296,8 +296,8 @@ def log_model(family: str, model, inputs, outputs, *, pip_requirements: list[str
                                  pip_requirements=pip_requirements)
         return
     import mlflow.sklearn
-    import skops.io as sio
 
+    sio = skops_io()
     trusted = [u for u in sio.get_untrusted_types(data=sio.dumps(model))
                if u.split(".")[0] in ("sklearn", "numpy", "scipy")]
     mlflow.sklearn.log_model(model, name="model", signature=signature, input_example=example,

@@ -1,5 +1,6 @@
-# The dataset written by `python scripts/generate.py out_dir=data/strain-default` (learn.dataset.open_dataset).
-_target_: learn.experiment.datamodule.WearDataModule
+# The dataset written by `python scripts/generate.py out_dir=data/strain-default` (learn.dataset.open_dataset),
+# split by wear level; the CNN trains on it through Lightning's loaders (learn.experiment.datamodule).
+_target_: learn.experiment.wear_data.WearData
 path: ${paths.data_dir}/strain-default
 batch_size: 128
 num_workers: 0          # 0 on the 2-core machines; raise on bigger hosts (workers re-open the memmap)

@@ -193,8 +193,9 @@ def export_feature_model(estimator, out_dir, name: str, n_features: int) -> dict
     graph (input ``features`` (batch, n_features) float32) takes the feature matrix of
     :func:`learn.models.features.strain_features` plus the known inputs, not the trace.
     """
-    import skops.io as sio
+    from ..io import skops_io
 
+    sio = skops_io()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     skops_path = out_dir / f"{name}.skops"

@@ -4,7 +4,7 @@ The top level, the metric bins and the MLflow logger are typed and closed: an un
 wrong type fails at composition with its full key, and :func:`check` runs the range checks of
 the dataclasses before any work. The sections that are ``_target_`` objects (``data``,
 ``split``, ``model``, ``trainer``, ``callbacks``) are checked by the objects they build, whose
-errors name the key: :class:`learn.experiment.datamodule.WearDataModule`,
+errors name the key: :class:`learn.experiment.wear_data.WearData`,
 :class:`learn.experiment.splits.WearLevelSplit`, :class:`learn.models.cnn.StrainCNN`; the
 ``trainer`` and ``model`` options those objects only meet after the dataset is opened (or that
 Lightning would misread: ``max_epochs=-1`` is "no limit") are checked here, up front

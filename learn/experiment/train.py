@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import random
 import resource
 import time
 from pathlib import Path
 
-import lightning as L
 import numpy as np
 import pandas as pd
-import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
@@ -87,9 +86,9 @@ def train(cfg: DictConfig) -> dict:
     use_mlflow = cfg.logger.get("mlflow") is not None
     if use_mlflow:  # before any work: an unusable store fails now, not after training
         tracking.check_store(cfg.logger.mlflow.get("tracking_uri"), "logger.mlflow.tracking_uri", off="logger=none")
-    if cfg.get("torch_threads"):
-        torch.set_num_threads(int(cfg.torch_threads))
-    L.seed_everything(int(cfg.seed), workers=True)
+    # The global draws of the feature models; the CNN's family seeds torch too (seed_everything).
+    random.seed(int(cfg.seed))
+    np.random.seed(int(cfg.seed))
     split = instantiate(cfg.split, _convert_="all")
     dm = instantiate(cfg.data, _partial_=True)(split=split)
     dm.setup()  # the split's levels are checked against the dataset's before the run dir is made

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import ConfigError
-from ..io import atomic_write, read_json, write_json
+from ..io import atomic_write, read_json, skops_io, write_json
 from ..targets import TARGETS
 from .estimators import predict_with_std
 from .features import FEATURE_COLUMNS, feature_frame
@@ -224,7 +224,7 @@ def predict_cnn(net, dataset, indices, batch_size: int = 1024, progress: bool = 
 
 def save_feature_model(estimator, name: str, smooth_samples: int, run_dir) -> Path:
     """Write ``model/<name>.skops`` and ``model/features.json``."""
-    import skops.io as sio
+    sio = skops_io()
 
     run = RunDir(run_dir)
     with atomic_write(run.skops(name)) as tmp:
@@ -236,7 +236,7 @@ def save_feature_model(estimator, name: str, smooth_samples: int, run_dir) -> Pa
 
 def load_feature_model(path):
     """Load a skops file, trusting only the scikit-learn / numpy types skops reports."""
-    import skops.io as sio
+    sio = skops_io()
 
     untrusted = sio.get_untrusted_types(file=path)
     # Types of the scientific stack only: a builtins.* or other function (eval, exec) is refused.
