@@ -11,12 +11,15 @@ ifndef TREADWEAR_JOB_ID
 export TREADWEAR_JOB_ID := $(shell date +%Y%m%d-%H%M%S)-make$(shell echo $$$$)
 endif
 
-# Every extra, at the exact versions of constraints.txt (README, "Installs"), then the numba kernels
-# compiled once (else every test and generation worker of a fresh checkout compiles them).
+# Every extra, at the exact versions of constraints.txt (README, "Installs"); the installed modules
+# byte-compiled on every core (pip compiles them one by one: half of its time here; like pip, a file
+# that does not compile, such as torch's Python 3.12 test helpers, is skipped); then the numba
+# kernels compiled once (else every test and generation worker of a fresh checkout compiles them).
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -c constraints.txt -e '.[train,export,cluster,sweep,dev]'
+	$(BIN)/python -m pip install -q --no-compile -c constraints.txt -e '.[train,export,cluster,sweep,dev]'
+	$(BIN)/python -c "import compileall, sys; compileall.compile_dir(sys.prefix + '/lib', quiet=2, workers=0)"
 	$(BIN)/python scripts/compile_kernels.py
 	touch $(STAMP)
 
