@@ -51,6 +51,9 @@ MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
 #: the per-trace headline, the exported cnn.onnx and the drive models (2-3 % above the MSE CNN's
 #: held-out RMSE, docs/learning.md); ``--models cnn ...`` adds the MSE CNN for comparison.
 DEFAULT_MODELS = ("cnn_nll", "ridge", "gpr", "svr", "gbt")
+#: The order in which the feature models train: longest first on the default dataset (about
+#: 40 / 32 / 28 / 20 s on one core here).
+FEATURE_ORDER = ("gpr", "gbt", "svr", "ridge")
 FLEET = "fleet=passenger_205_55r16"
 #: Drives of tyres outside the training spread (model mismatch): tyre-to-tyre stiffness spread,
 #: footprint shape ranges, gauge gain error and noise doubled; tyres at the held-out levels only.
@@ -277,7 +280,10 @@ def main(argv=None) -> int:
              for n in args.models]
     cnns = [t for t in train if t.name.startswith("train cnn")]
     head = 2 if steps and steps[0].name == gen else 0  # the dataset and the largest drive set first
-    steps = steps[:head] + cnns + steps[head:] + [t for t in train if t not in cnns]
+    # The feature models longest first, so that the step that may end up running beside nothing is short.
+    rank = {name: i for i, name in enumerate(FEATURE_ORDER)}
+    features = sorted((t for t in train if t not in cnns), key=lambda t: rank.get(t.name.split()[1], len(rank)))
+    steps = steps[:head] + cnns + steps[head:] + features
     if len(steps) > 1:  # the store and its experiments exist before steps write to it side by side
         _init_store(uri)
     _run_steps(steps)
