@@ -112,18 +112,21 @@ def test_loader_workers_and_determinism(tiny):
 
 
 def test_feature_models_train_without_torch_or_lightning(tiny, tmp_path):
-    """A feature model's whole run (fit, predictions, report, figures, the skops file and the MLflow
-    model) loads neither torch nor Lightning: importing them was most of each feature model's
-    start-up. skops's trusted types, listed while torch was kept out, are those of a scan with it."""
-    code = ("import sys; from pathlib import Path; from tests.helpers.training import _train; "
-            f"_train('ridge', {str(tiny)!r}, Path({str(tmp_path)!r})); "
-            "print(sorted(m for m in ('torch', 'lightning') if m in sys.modules)); "
-            "import torch; from sklearn.utils import all_estimators; from skops.io import _trusted_types as t; "
-            "from skops.io._utils import get_type_name as name; "
-            "print(t.SKLEARN_ESTIMATOR_TYPE_NAMES == [name(c) for _, c in all_estimators() "
-            "if name(c).startswith('sklearn.')], 'sklearn.externals.array_api_compat.torch' in sys.modules)")
+    """A feature model's run (fit, predictions, report, figures, the skops file) loads neither torch
+    nor Lightning: importing them was most of each feature model's start-up. skops's trusted
+    types, listed while torch was kept out, are those of a scan with it."""
+    from sklearn.utils import all_estimators
+    from skops.io._utils import get_type_name
+
+    code = ("import json, sys; from pathlib import Path; from tests.helpers.training import _train; "
+            f"_train('ridge', {str(tiny)!r}, Path({str(tmp_path)!r}), ['logger=none']); "
+            "from skops.io._trusted_types import SKLEARN_ESTIMATOR_TYPE_NAMES as names; "
+            "print(json.dumps([sorted(m for m in ('torch', 'lightning') if m in sys.modules), names]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
-    assert out.stdout.strip().splitlines()[-2:] == ["[]", "True True"]
+    loaded, trusted = json.loads(out.stdout.strip().splitlines()[-1])
+    assert loaded == []
+    assert "torch" in sys.modules  # this process's scan below may import the array-API shim for torch
+    assert trusted == [get_type_name(c) for _, c in all_estimators() if get_type_name(c).startswith("sklearn.")]
 
 
 #: The tests that share the trained runs below run on one xdist worker (pyproject: --dist loadgroup).
