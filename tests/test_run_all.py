@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
 import pytest
@@ -69,3 +70,27 @@ def test_a_step_that_takes_every_slot_runs_alone_and_keeps_its_place(tmp_path):
                         run_all.Step(note("b"), "b")])
     # "b" would fit beside "a" but is listed after "wide", which waits for both slots
     assert log.read_text().split() == ["start-a", "end-a", "start-wide", "end-wide", "start-b", "end-b"]
+
+
+def test_drive_sets_made_in_one_process_each_fail_alone(tmp_path, capsys):
+    """learn.apps.generate_sets (make run's drive sets): a set whose config or plan is wrong gets its
+    one-line error and the others are still made; the exit status says that one failed."""
+    from learn.apps import generate_sets
+    from learn.data import open_dataset
+
+    small = ["fleet=passenger_205_55r16", "n_drives=4", "drive.duration_s=60", "drive.revolution_rate_Hz=0.5",
+             "storage.n_angles=256", "storage.drives_per_shard=2", "progress=false", "workers=1",
+             "mlflow.enabled=false"]
+    jobs = [["generate_drives", [f"out_dir={tmp_path / 'a'}", *small]],
+            ["generate_drives", [f"out_dir={tmp_path / 'bad_key'}", *small, "no_such_key=1"]],
+            ["generate_drives", [f"out_dir={tmp_path / 'bad_value'}", *small, "n_drives=0"]],
+            ["generate_drives", [f"out_dir={tmp_path / 'b'}", *small, "seed=7"]]]
+    (tmp_path / "jobs.json").write_text(json.dumps(jobs))
+    assert generate_sets.main([str(tmp_path / "jobs.json")]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error: ")]
+    assert len(err) == 2 and "no_such_key" in err[0] and "n_drives" in err[1], err
+    a, b = open_dataset(tmp_path / "a"), open_dataset(tmp_path / "b")
+    assert len(a.labels) > 0 and len(b.labels) > 0 and (a.strain[:10] != b.strain[:10]).any()  # two seeds
+    assert not (tmp_path / "bad_value" / "manifest.json").exists()
+    (tmp_path / "jobs.json").write_text('{"not": "a list"}')
+    assert generate_sets.main([str(tmp_path / "jobs.json")]) == 2

@@ -23,8 +23,9 @@ their own processes (``python -m learn.apps.<app>``), all with one job id
 2. trains each model with ``treadwear-train model=<name>`` in its own process (so that the
    peak memory of each model is its own), run directories under ``runs/main/<stamp>/``; steps
    1-2 run two at a time on one core each (the default dataset first, alone, on both cores), the
-   CNN as soon as the default dataset is complete, beside the drive datasets and then the feature
-   models;
+   CNN as soon as the default dataset is complete, beside the drive datasets (one process,
+   ``learn.apps.generate_sets`` with ``runs/main/<stamp>/drive_sets.json``) and then the feature
+   models, longest first;
 3. re-evaluates the saved models with ``treadwear-evaluate`` and writes the combined report to
    ``runs/latest/report.{json,md}`` plus ``runs/latest/runs.json`` (every run dir and model file),
    with the drive-level section (tyres at held-out wear levels, one estimate per drive) and
@@ -44,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..cli import EXTRAS, require
+from ..io import write_json
 
 COMMAND = "treadwear-run"
 MODELS = ("cnn", "cnn_nll", "ridge", "gpr", "svr", "gbt")
@@ -235,6 +237,7 @@ def main(argv=None) -> int:
     job = os.environ.setdefault(JOB_ID_ENV, new_job_id())  # inherited by every step
     data = Path(args.data_dir)
     t0 = time.perf_counter()
+    base = Path(args.out) / "main" / time.strftime("%Y-%m-%d_%H-%M-%S")  # this job's run directories
     gen = f"generate {data.name}"
     # Every dataset not yet complete, then the models. The default dataset comes first, on both
     # cores (two workers: the CNN, the longest step, waits for it); the others take one worker each.
@@ -259,14 +262,14 @@ def main(argv=None) -> int:
                 (stream, (*DRIVES_STREAM, _levels(heldout)))]
         jobs += [(invariance[k], (*INVARIANCE, *_only(*car, classes), _levels(heldout)))
                  for k, car in INVARIANCE_CARS.items()]
-        for out, overrides in jobs:
-            if not (out / "manifest.json").exists():
-                config = "generate_life" if out.name.startswith("life") else "generate_drives"
-                steps.append(Step([*_app("generate"), "--config-name", config, f"out_dir={out}", *overrides,
-                                   "progress=false", "workers=1", f"mlflow.tracking_uri={uri}"],
-                                  f"generate {out.name}"))
-    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
-    base = Path(args.out) / "main" / stamp
+        # The drive sets one after the other in one process (learn.apps.generate_sets): seven
+        # processes would each pay about 5 s of start-up, as much as a small set's physics.
+        sets = [["generate_life" if out.name.startswith("life") else "generate_drives",
+                 [f"out_dir={out}", *overrides, "progress=false", "workers=1", f"mlflow.tracking_uri={uri}"]]
+                for out, overrides in jobs if not (out / "manifest.json").exists()]
+        if sets:
+            write_json(base / "drive_sets.json", sets)  # (atomic_write makes the directory)
+            steps.append(Step([*_app("generate_sets"), str(base / "drive_sets.json")], "generate drive sets"))
     common = [f"data.path={data}", f"logger.mlflow.tracking_uri={uri}",
               "experiment=default"]
     run_dirs = {name: base / f"train_{name}" for name in args.models}
@@ -279,7 +282,7 @@ def main(argv=None) -> int:
                    *([] if alone else ["torch_threads=1"])], f"train {n}", None if alone else ONE_THREAD, (gen,))
              for n in args.models]
     cnns = [t for t in train if t.name.startswith("train cnn")]
-    head = 2 if steps and steps[0].name == gen else 0  # the dataset and the largest drive set first
+    head = 2 if steps and steps[0].name == gen else 0  # the dataset and the drive sets first
     # The feature models longest first, so that the step that may end up running beside nothing is short.
     rank = {name: i for i, name in enumerate(FEATURE_ORDER)}
     features = sorted((t for t in train if t not in cnns), key=lambda t: rank.get(t.name.split()[1], len(rank)))
