@@ -107,7 +107,8 @@ def test_torch_free_modules_do_not_import_torch():
     code = ("import sys; import learn.deploy.runtime, learn.deploy.inputs, learn.deploy.card, "
             "learn.models.artifacts, learn.models.features, learn.models.estimators, learn.dataset.generate, "
             "learn.deploy.sources, learn.tracking, learn.cli, learn.signal, learn.models.tracker, "
-            "learn.deploy.life_runtime; print('torch' in sys.modules)")
+            "learn.deploy.life_runtime, learn.experiment.train, learn.experiment.fit, learn.experiment.wear_data; "
+            "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip() == "False"
 
