@@ -85,7 +85,7 @@ def train_cnn(cfg, dm, tracker, run_dir) -> dict:
     """
     from ..models.cnn import PackedInputs
 
-    if cfg.get("torch_threads"):
+    if cfg.get("torch_threads"):  # torch's part of train()'s set-up, which seeds numpy and random
         torch.set_num_threads(int(cfg.torch_threads))
     L.seed_everything(int(cfg.seed), workers=True)
     dm = WearDataModule.of(dm)
