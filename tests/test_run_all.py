@@ -94,3 +94,5 @@ def test_drive_sets_made_in_one_process_each_fail_alone(tmp_path, capsys):
     assert not (tmp_path / "bad_value" / "manifest.json").exists()
     (tmp_path / "jobs.json").write_text('{"not": "a list"}')
     assert generate_sets.main([str(tmp_path / "jobs.json")]) == 2
+    assert generate_sets.main([]) == 2
+    assert capsys.readouterr().err.count("error: ") == 2  # one line each, before any work

@@ -62,9 +62,13 @@ def _make(compose, run, config_name: str, overrides: list[str]) -> bool:
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
-    if len(args) != 1 or args[0] in ("-h", "--help"):
+    if args[:1] in (["-h"], ["--help"]):
         print(__doc__)
-        return 0 if args[:1] in (["-h"], ["--help"]) else EXIT_USER_ERROR
+        return 0
+    if len(args) != 1:
+        print("error: usage: python -m learn.apps.generate_sets JOBS.json (one argument, got "
+              f"{len(args)})", file=sys.stderr, flush=True)
+        return EXIT_USER_ERROR
     try:
         jobs = read_jobs(args[0])
     except (OSError, ValueError) as exc:
