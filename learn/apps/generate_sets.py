@@ -41,8 +41,12 @@ def read_jobs(path) -> list[tuple[str, list[str]]]:
     return [(name, list(overrides)) for name, overrides in jobs]
 
 
-def _make(compose, run, config_name: str, overrides: list[str]) -> bool:
+def _make(config_name: str, overrides: list[str]) -> bool:
     """Make one dataset; False, its error printed, if that failed."""
+    from ..config import compose
+    from ..dataset import schema as _schema  # noqa: F401  (registers the generation schemas)
+    from ..dataset.generate import run
+
     try:
         cfg = compose(config_name, overrides)
     except Exception as exc:  # Hydra's composition errors: one line, as the app prints them
@@ -75,20 +79,17 @@ def main(argv=None) -> int:
         print(f"error: {args[0]}: {exc}", file=sys.stderr, flush=True)
         return EXIT_USER_ERROR
     require(COMMAND, "matplotlib", "mlflow")  # the data cards' figures, the MLflow runs
-    from ..config import compose
-    from ..dataset import schema as _schema  # noqa: F401  (registers the generation schemas)
-    from ..dataset.generate import run
-
     failed = []
     for config_name, overrides in jobs:
         shown = " ".join(["treadwear-generate", "--config-name", config_name, *overrides])
         print("+", shown, flush=True)
         t0, c0 = time.perf_counter(), _cpu_s()
-        if not _make(compose, run, config_name, overrides):
-            failed.append(shown)
-        print(f"  {time.perf_counter() - t0:.1f} s wall, {_cpu_s() - c0:.1f} s CPU: {shown}", flush=True)
-    for shown in failed:
-        print(f"failed: {shown}", file=sys.stderr, flush=True)
+        out = next((o.split("=", 1)[1] for o in overrides if o.startswith("out_dir=")), config_name)
+        if not _make(config_name, overrides):
+            failed.append(out)
+        print(f"  {out}: {time.perf_counter() - t0:.1f} s wall, {_cpu_s() - c0:.1f} s CPU", flush=True)
+    for out in failed:
+        print(f"failed: {out}", file=sys.stderr, flush=True)
     return EXIT_USER_ERROR if failed else 0
 
 
