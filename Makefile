@@ -11,16 +11,18 @@ ifndef TREADWEAR_JOB_ID
 export TREADWEAR_JOB_ID := $(shell date +%Y%m%d-%H%M%S)-make$(shell echo $$$$)
 endif
 
-# Every extra, at the exact versions of constraints.txt (README, "Installs"); the installed modules
-# byte-compiled on every core (pip compiles them one by one: half of its time here; like pip, a file
-# that does not compile, such as torch's Python 3.12 test helpers, is skipped); then the numba
-# kernels compiled once (else every test and generation worker of a fresh checkout compiles them).
+# Every extra, at the exact versions of constraints.txt (README, "Installs"); then, side by side, the
+# numba kernels compiled once (else every test and generation worker of a fresh checkout compiles
+# them; one core) and the installed modules byte-compiled on every core (pip compiles them one by
+# one: half of its time here; like pip, a file that does not compile is skipped; the packages' own
+# test suites, never imported, are left out).
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q --no-compile -c constraints.txt -e '.[train,export,cluster,sweep,dev]'
-	$(BIN)/python -c "import compileall, sys; compileall.compile_dir(sys.prefix + '/lib', quiet=2, workers=0)"
-	$(BIN)/python scripts/compile_kernels.py
+	$(BIN)/python scripts/compile_kernels.py & kernels=$$!; \
+	$(BIN)/python -c "import compileall, re, sys; compileall.compile_dir(sys.prefix + '/lib', quiet=2, workers=0, rx=re.compile('/tests/'))"; \
+	compiled=$$?; wait $$kernels && test $$compiled -eq 0
 	touch $(STAMP)
 
 setup: $(STAMP)
