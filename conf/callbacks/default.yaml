@@ -12,3 +12,7 @@ early_stopping:
   mode: min
   patience: 5
   min_delta: 0.0
+  # Checked when validation ends, not when a training epoch ends: a run stopped by
+  # trainer.max_steps in the middle of an epoch has no val/loss for that epoch (the same
+  # decisions otherwise: validation runs at the end of each epoch).
+  check_on_train_epoch_end: false

@@ -99,7 +99,13 @@ class WearCNN(L.LightningModule):
             self._log_epoch("train")
         return loss
 
-    def on_train_epoch_end(self):  # an epoch stopped before its last batch (max_steps)
+    def on_train_batch_end(self, outputs, batch, batch_idx):
+        """The epoch's train metrics once ``trainer.max_steps`` ends it before its last batch (the
+        optimiser step just taken was the last), so that the callbacks see them at the epoch's end."""
+        if 0 <= self.trainer.max_steps <= self.trainer.global_step:
+            self._log_epoch("train")
+
+    def on_train_epoch_end(self):  # anything not logged yet (a no-op after the two hooks above)
         self._log_epoch("train")
 
     def validation_step(self, batch, batch_idx):

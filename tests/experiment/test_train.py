@@ -76,6 +76,17 @@ def test_cnn_history_rows_hold_their_own_epochs_metrics(tiny, tmp_path):
         assert [r.get(key) for r in rows] == pytest.approx(logged, rel=1e-6), key
 
 
+def test_a_step_limit_that_stops_inside_an_epoch_still_finishes_the_run(tiny, tmp_path):
+    """``trainer.max_steps`` below one epoch (10 batches of tiny): the early stopping has no val/loss
+    for that epoch (it failed there when it checked at the end of the training epoch); the run
+    keeps its last weights and is scored and saved as any other."""
+    s = _train("cnn", tiny, tmp_path, ["+trainer.max_steps=3", "logger=none"])
+    assert [r["epoch"] for r in s["history"]] == [1] and "val/loss" not in s["history"][0]
+    assert "train/loss" in s["history"][0]
+    saved = json.loads((Path(s["run_dir"]) / "metrics.json").read_text())
+    assert saved["metrics"]["interpolation"]["n_traces"] > 0 and (Path(s["run_dir"]) / "model" / "cnn.pt").is_file()
+
+
 def test_loaders_never_see_heldout_levels(tiny):
     dm = WearDataModule(tiny, WearLevelSplit(), batch_size=64)
     dm.setup()
