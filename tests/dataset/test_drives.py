@@ -32,6 +32,11 @@ def data_files(path: Path) -> dict:
     return {n: sha256_file(path / n) for n in [*names, "labels.parquet"]}
 
 
+#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
+#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+pytestmark = pytest.mark.xdist_group("drive-dataset")
+
+
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):
     out = tmp_path_factory.mktemp("drives") / "d"

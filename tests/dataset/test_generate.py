@@ -32,6 +32,11 @@ def data_files(path: Path) -> dict:
     return {n: sha256_file(path / n) for n in [*names, "labels.parquet"]}
 
 
+#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
+#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+pytestmark = pytest.mark.xdist_group("generated-dataset")
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The SMALL dataset made in one uninterrupted in-process run (workers=1)."""

@@ -18,6 +18,11 @@ ARGS = ["n_traces=96", "seed=0", "storage.n_angles=256", "storage.shard_size=32"
         "progress=false", "mlflow.enabled=false"]
 
 
+#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
+#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+pytestmark = pytest.mark.xdist_group("integrity-dataset")
+
+
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory):
     out = tmp_path_factory.mktemp("pristine") / "d"

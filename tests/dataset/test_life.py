@@ -26,6 +26,11 @@ TINY = ["n_tyres=2", "seed=7", "drive.duration_s=30", "storage.n_angles=256", "s
         "mlflow.enabled=false"]
 
 
+#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
+#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+pytestmark = pytest.mark.xdist_group("life-dataset")
+
+
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):
     out = tmp_path_factory.mktemp("life") / "d"

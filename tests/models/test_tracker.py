@@ -114,6 +114,11 @@ def test_error_model_fit_recovers_its_parameters():
 CONSTANT = {**ERR, "slope_mean": 0.0, "slope_std": 0.0, "offset_slope_corr": 0.0}  # an offset that stays
 
 
+#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
+#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+pytestmark = pytest.mark.xdist_group("tracker-lives")
+
+
 @pytest.fixture(scope="module", params=["constant_offset", "offset_line_and_bias"])
 def tracked(request):
     if request.param == "constant_offset":
