@@ -20,8 +20,10 @@ MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (s
 #: (large slip on a nearly worn tread, say), which goes on, checked again every _CHECK_EVERY
 #: steps, up to MAX_ITER_SLOW.
 MAX_ITER_SLOW, _CHECK_EVERY, CONTRACTING = 150, 10, 10.0
-#: A trace that no longer contracts goes on once with its steps scaled by DAMPING before it counts as cycled.
+#: A trace that no longer contracts goes on with its steps scaled by DAMPING, then by each factor of
+#: DAMPING_STEPS in turn whenever it again fails to contract, before it counts as cycled.
 DAMPING = 0.5
+DAMPING_STEPS = (0.25,)  # quarter steps: a tread worn to 1-1.5 mm, heavy loads (docs/physics.md, Sec. 6.4)
 _ROUNDING_ACCEPT = 30.0  # residual [tolerances] accepted after MAX_ITER: float32 rounding, not a cycle
 #: Per-trace arrays besides ``prob.stored`` that a trace which cycled hands on to its retry.
 _RETRY_STATE = ("first_step", "mu_D", "D")
@@ -140,7 +142,8 @@ def anderson(step, prob, x, what):
     finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
     failed = np.zeros(B, bool)
     mark = np.full(B, np.inf)  # the residual at the last check
-    damped = np.zeros(B, bool)
+    damped = np.zeros(B, np.int64)  # 0: full steps; k: scaled by the k-th factor of _damping()
+    factors = np.array([1.0, *_damping()])
     fallback = bool(getattr(prob, "plain_fallback", True))
     for it in range(MAX_ITER_SLOW):
         g, row_ok = step(r, x)
@@ -155,8 +158,9 @@ def anderson(step, prob, x, what):
             out[rows[new]] = g[new]
             prob.put(rows[new], r.take(new), prob.stored)
             finished |= new
-        if damped.any():  # half steps break the two-cycles of a very stiff (nearly worn) tread
-            x_new[damped] = x[damped] + DAMPING * (x_new[damped] - x[damped])
+        if damped.any():  # shorter steps break the two-cycles of a very stiff (nearly worn) tread
+            d = damped > 0
+            x_new[d] = x[d] + factors[damped[d], None] * (x_new[d] - x[d])
         x = x_new
         x[finished] = g[finished]
         g_prev, r_prev = g, res
@@ -164,8 +168,8 @@ def anderson(step, prob, x, what):
         if n >= MAX_ITER - _CHECK_EVERY and (n - MAX_ITER) % _CHECK_EVERY == 0:
             if n >= MAX_ITER:  # give up on what no longer contracts, once damped steps did not help
                 stuck = ~finished & ((res > mark / CONTRACTING) | (n == MAX_ITER_SLOW))
-                damp = stuck & ~damped & (n < MAX_ITER_SLOW)
-                damped |= damp
+                damp = stuck & (damped < factors.size - 1) & (n < MAX_ITER_SLOW)
+                damped[damp] += 1
                 stop = stuck & ~damp
                 # still moving, but by less than _ROUNDING_ACCEPT tolerances: the float32 rounding
                 # of the shear products, not a cycle; the last map output is kept
@@ -186,6 +190,11 @@ def anderson(step, prob, x, what):
                 rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
                 finished[keep], mark[keep], damped[keep])
     raise AssertionError("unreachable: every row stops by MAX_ITER_SLOW")
+
+
+def _damping():
+    """The step factors of a trace that no longer contracts, in the order they are tried."""
+    return (DAMPING, *DAMPING_STEPS)
 
 
 @njit(cache=True)

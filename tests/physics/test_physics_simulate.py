@@ -350,3 +350,15 @@ def test_a_tyre_at_the_legal_wear_limit_braking_hard_converges():
     P = TireParameters()
     r = simulate_batch(P, 6759.47, 1.873066e5, 25.26095, -0.09562, P.l - 1.6e-3, n_angles=128)
     assert r.static_friction_used[0] == P.mu_s and -P.mu_d * 6759.47 < r.Fx_N[0] < 0
+
+
+def test_a_tread_worn_below_the_legal_limit_converges_at_full_static_friction():
+    """1.5 and 1.0 mm of tread left (the tread layer 7-11 times stiffer than new), heavy loads:
+    half steps still two-cycle here; quarter steps converge them at full static friction (with
+    half steps only, the first lowered mu_s to 0.98 and the second raised RuntimeError)."""
+    P = TireParameters()
+    for load, pressure, speed, kappa, left in ((5812.4, 1.94038e5, 37.2196, -0.049943, 1.5e-3),
+                                               (5917.55, 2.42518e5, 17.9271, -0.145478, 1.0e-3)):
+        r = simulate_batch(P, load, pressure, speed, kappa, P.l - left, n_angles=128)
+        assert r.static_friction_used[0] == P.mu_s and -P.mu_d * load < r.Fx_N[0] < 0
+        assert np.isfinite(r.strain).all()
