@@ -142,8 +142,8 @@ def anderson(step, prob, x, what):
     finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
     failed = np.zeros(B, bool)
     mark = np.full(B, np.inf)  # the residual at the last check
-    damped = np.zeros(B, np.int64)  # 0: full steps; k: scaled by the k-th factor of _damping()
-    factors = np.array([1.0, *_damping()])
+    factors = np.array([1.0, DAMPING, *DAMPING_STEPS])  # the step factors, tried in this order
+    damped = np.zeros(B, np.int64)  # index into factors: 0 for full steps
     fallback = bool(getattr(prob, "plain_fallback", True))
     for it in range(MAX_ITER_SLOW):
         g, row_ok = step(r, x)
@@ -190,11 +190,6 @@ def anderson(step, prob, x, what):
                 rows[keep], r.take(keep), x[keep], f_prev[keep], g_prev[keep], r_prev[keep], plain[keep],
                 finished[keep], mark[keep], damped[keep])
     raise AssertionError("unreachable: every row stops by MAX_ITER_SLOW")
-
-
-def _damping():
-    """The step factors of a trace that no longer contracts, in the order they are tried."""
-    return (DAMPING, *DAMPING_STEPS)
 
 
 @njit(cache=True)
