@@ -74,8 +74,9 @@ def solve_stage(step, prob, x, what, mu_d):
     cycles (about one trace in 50,000 of the default dataset's ranges). Such traces are solved
     again with the static coefficient lowered towards mu_d in steps (``_STATIC_FRICTION_STEPS``)
     until the fixed point exists; ``prob.mu_s_used`` records what was used (docs/physics.md,
-    Sec. 6.4). mu_s = mu_d has no hysteresis and always converges. A map that builds its
-    bristle bounds itself reads ``rows.mu_s_used``; a fixed ``rows.bristles`` field is rescaled.
+    Sec. 6.4). mu_s = mu_d has no hysteresis (it converges, except on a tread worn below about
+    1 mm). A map that builds its bristle bounds itself reads ``rows.mu_s_used``; a fixed
+    ``rows.bristles`` field is rescaled.
     """
     out, it, failed = anderson(step, prob, x, what)
     stored = prob.stored + ("mu_s_used",)
