@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q --no-compile -c constraints.txt -e '.[train,export,cluster,sweep,dev]'
 	$(BIN)/python scripts/compile_kernels.py & kernels=$$!; \
-	$(BIN)/python -c "import compileall, re, sys; compileall.compile_dir(sys.prefix + '/lib', quiet=2, workers=0, rx=re.compile('/tests/'))"; \
+	$(BIN)/python -c "import compileall, re, sys; compileall.compile_dir(sys.prefix + '/lib', quiet=2, workers=0, rx=re.compile('site-packages/.+/tests/'))"; \
 	compiled=$$?; wait $$kernels && test $$compiled -eq 0
 	touch $(STAMP)
 
