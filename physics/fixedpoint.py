@@ -20,10 +20,10 @@ MAX_ITER = 30  # converged traces need 4-12 steps; beyond this a trace cycles (s
 #: (large slip on a nearly worn tread, say), which goes on, checked again every _CHECK_EVERY
 #: steps, up to MAX_ITER_SLOW.
 MAX_ITER_SLOW, _CHECK_EVERY, CONTRACTING = 150, 10, 10.0
-#: A trace that no longer contracts goes on with its steps scaled by DAMPING, then by each factor of
-#: DAMPING_STEPS in turn whenever it again fails to contract, before it counts as cycled.
-DAMPING = 0.5
-DAMPING_STEPS = (0.25,)  # quarter steps: a tread worn to 1-1.5 mm, heavy loads (docs/physics.md, Sec. 6.4)
+#: A trace that no longer contracts goes on with its steps scaled by the first of these factors, then
+#: by the next whenever it again fails to contract, before it counts as cycled: half steps (a tread
+#: at the legal limit), quarter steps (1-1.5 mm of tread, heavy loads; docs/physics.md, Sec. 6.4).
+DAMPING_STEPS = (0.5, 0.25)
 _ROUNDING_ACCEPT = 30.0  # residual [tolerances] accepted after MAX_ITER: float32 rounding, not a cycle
 #: Per-trace arrays besides ``prob.stored`` that a trace which cycled hands on to its retry.
 _RETRY_STATE = ("first_step", "mu_D", "D")
@@ -143,7 +143,7 @@ def anderson(step, prob, x, what):
     finished = np.zeros(B, bool)  # done and stored; kept frozen until the rows are compacted
     failed = np.zeros(B, bool)
     mark = np.full(B, np.inf)  # the residual at the last check
-    factors = np.array([1.0, DAMPING, *DAMPING_STEPS])  # the step factors, tried in this order
+    factors = np.array([1.0, *DAMPING_STEPS])  # full steps, then the damped ones in turn
     damped = np.zeros(B, np.int64)  # index into factors: 0 for full steps
     fallback = bool(getattr(prob, "plain_fallback", True))
     for it in range(MAX_ITER_SLOW):

@@ -32,8 +32,7 @@ def data_files(path: Path) -> dict:
     return {n: sha256_file(path / n) for n in [*names, "labels.parquet"]}
 
 
-#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
-#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+#: One xdist worker for the module's tests, so that its module-scoped fixtures are made once.
 pytestmark = pytest.mark.xdist_group("drive-dataset")
 
 

@@ -18,8 +18,7 @@ ARGS = ["n_traces=96", "seed=0", "storage.n_angles=256", "storage.shard_size=32"
         "progress=false", "mlflow.enabled=false"]
 
 
-#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
-#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+#: One xdist worker for the module's tests, so that its module-scoped fixtures are made once.
 pytestmark = pytest.mark.xdist_group("integrity-dataset")
 
 

@@ -26,8 +26,7 @@ TINY = ["n_tyres=2", "seed=7", "drive.duration_s=30", "storage.n_angles=256", "s
         "mlflow.enabled=false"]
 
 
-#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
-#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+#: One xdist worker for the module's tests, so that its module-scoped fixtures are made once.
 pytestmark = pytest.mark.xdist_group("life-dataset")
 
 

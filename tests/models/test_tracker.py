@@ -114,8 +114,7 @@ def test_error_model_fit_recovers_its_parameters():
 CONSTANT = {**ERR, "slope_mean": 0.0, "slope_std": 0.0, "offset_slope_corr": 0.0}  # an offset that stays
 
 
-#: A module-scoped fixture is made once per xdist worker: the module's tests share one worker
-#: (`--dist loadgroup`, pyproject.toml), so that it is made once per test run.
+#: One xdist worker for the module's tests, so that its module-scoped fixtures are made once.
 pytestmark = pytest.mark.xdist_group("tracker-lives")
 
 

@@ -345,7 +345,7 @@ def physics_footprint(params, **per_trace):
 
 def test_a_tyre_at_the_legal_wear_limit_braking_hard_converges():
     """1.6 mm of tread left: the tread layer is 6.7 times stiffer than new and the fixed point of
-    this braking wheel two-cycles on the solver's path (physics.fixedpoint.DAMPING = 1 raises);
+    this braking wheel two-cycles on the solver's path (physics.fixedpoint.DAMPING_STEPS = () raises);
     half steps, after 30 steps that no longer contract, converge it at full static friction."""
     P = TireParameters()
     r = simulate_batch(P, 6759.47, 1.873066e5, 25.26095, -0.09562, P.l - 1.6e-3, n_angles=128)
