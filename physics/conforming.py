@@ -34,7 +34,8 @@ from .bases import contact_synthesis, vertical_projection
 from .ring import static_stiffness
 
 __all__ = ["CONTACT_TOL", "ContactGrid", "contact_grid", "preconditioner", "window_half_length", "initial_pressure",
-           "solve_vertical", "final_pressure", "newton_factors", "INNER_GAIN", "INNER_MAX"]
+           "solve_vertical", "final_pressure", "newton_factors", "INNER_GAIN", "INNER_MAX",
+           "INNER_MAX_RETRY"]
 
 #: Convergence of the contact: largest Winkler residual |k_t max(0, delta) - q| over F_z / (2a) [-].
 CONTACT_TOL = 1e-7
@@ -51,6 +52,10 @@ VERTICAL_TOL = 1.0
 INNER_MAX = 0
 INNER_MAX_VERTICAL = 2
 INNER_GAIN = 0.03
+#: ... except for a trace that cycled and is solved again (:func:`physics.fixedpoint.solve_stage`):
+#: on a tread worn below about 1 mm the stiff layer makes the single step overshoot (docs/physics.md,
+#: Sec. 6.4), and INNER_MAX_RETRY steps per ring solution converge it.
+INNER_MAX_RETRY = 4
 
 
 class ContactGrid:

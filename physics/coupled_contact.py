@@ -25,6 +25,7 @@ from .conforming import (
     CONTACT_TOL,
     INNER_GAIN,
     INNER_MAX,
+    INNER_MAX_RETRY,
     contact_grid,
     final_pressure,
     newton_factors,
@@ -187,6 +188,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         mu=1.0 / R0v, mu_D=np.full(B, np.nan), D=D0.copy(), first_step=np.ones(B, bool),
         slide=np.zeros(q.shape), mu_s_used=_vec(p["mu_s"], B), mu_d=mu_d, kappa=kappa, stored=_STORED,
         rows=np.arange(B), shared=_SHARED, e_force=np.zeros(B), mu_free=np.ones(B),
+        inner_max=INNER_MAX, retry_inner_max=INNER_MAX_RETRY,
     )
     prob.D_of = D_of
     prob.plain_fallback = False  # Anderson throughout: the contact's coupling can turn the plain map away
@@ -256,7 +258,7 @@ class _Maps:
         conforming_step(mode, W, Kp, np.ascontiguousarray(Cr), np.ascontiguousarray(Ci), r.q, r.rho,
                         r.q_w, r.Fz, r.R0, r.k_t, r.k_x, r.z_t, r.mu, r.first_step, r.mu_s_used, r.mu_d, r.kappa,
                         r.e_force, r.mu_free, r.rows, r.A, r.A_K, r.LU, r.piv, r.sig, g.x, g.sec, g.dx, g.R, g.left,
-                        g.t, g.inv_S, g.i4, g.w4, INNER_GAIN, r.tol_q, INNER_MAX, out, r.slide, r.x_le, r.x_te,
+                        g.t, g.inv_S, g.i4, g.w4, INNER_GAIN, r.tol_q, r.inner_max, out, r.slide, r.x_le, r.x_te,
                         r.overflow, res_q, step)
         ok = res_q <= r.tol_q
         if mode in (FREE_ROLLING, FORCE):

@@ -76,16 +76,22 @@ def solve_stage(step, prob, x, what, mu_d):
     until the fixed point exists; ``prob.mu_s_used`` records what was used (docs/physics.md,
     Sec. 6.4). mu_s = mu_d has no hysteresis (it converges, except on a tread worn below about
     1 mm). A map that builds its bristle bounds itself reads ``rows.mu_s_used``; a fixed
-    ``rows.bristles`` field is rescaled.
+    ``rows.bristles`` field is rescaled. A problem with ``retry_inner_max`` (the conforming
+    contact) first solves such traces again at mu_s, with that many contact Newton steps between
+    two ring solutions (``rows.inner_max``), and keeps them for the lowered coefficients: a tread
+    worn below about 1 mm cycles in its stiff contact, not in its stick/slip state.
     """
     out, it, failed = anderson(step, prob, x, what)
     stored = prob.stored + ("mu_s_used",)
-    for f in _STATIC_FRICTION_STEPS:
+    inner = getattr(prob, "retry_inner_max", None)
+    for f in ((1.0,) if inner is not None else ()) + _STATIC_FRICTION_STEPS:
         if not failed.any():
             break
         rows = np.flatnonzero(failed)
         sub = prob.take(rows)
-        mu_s_new = mu_d[rows] + f * (sub.mu_s_used - mu_d[rows])
+        if inner is not None:
+            sub.inner_max = inner
+        mu_s_new = sub.mu_s_used if f == 1.0 else mu_d[rows] + f * (sub.mu_s_used - mu_d[rows])
         fixed = isinstance(getattr(sub, "bristles", None), BristleField)
         if fixed:
             bs = (sub.bristles.bs * (mu_s_new / sub.mu_s_used)).astype(sub.bristles.bs.dtype)  # mu_s q_z / k_x

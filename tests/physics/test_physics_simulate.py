@@ -362,3 +362,20 @@ def test_a_tread_worn_below_the_legal_limit_converges_at_full_static_friction():
         r = simulate_batch(P, load, pressure, speed, kappa, P.l - left, n_angles=128)
         assert r.static_friction_used[0] == P.mu_s and -P.mu_d * load < r.Fx_N[0] < 0
         assert np.isfinite(r.strain).all()
+
+
+def test_a_tread_worn_to_half_a_millimetre_converges_on_the_branch_of_small_slip():
+    """0.5 mm of tread left (the layer 21 times stiffer than new), 5.7 kN: the first pass converges at
+    slip ratio 0.002, while at 0.005 and 0.01 one contact Newton step per ring solution overshoots and
+    the trace cycles (RuntimeError before the retries took more). The retried traces converge at full
+    static friction on the same branch: F_x grows linearly with the slip ratio there (almost no
+    sliding), with one slip stiffness across the first-pass and the retried traces."""
+    P = TireParameters()
+    kappa = np.array([0.002, 0.005, 0.01])
+    Fx = []
+    for k in kappa:  # one trace per call: each is solved (and retried) on its own
+        r = simulate_batch(P, 5720.0, 2.2e5, 7.6, k, P.l - 0.5e-3, n_angles=128)
+        assert r.static_friction_used[0] == P.mu_s and r.sliding_fraction[0] < 0.01
+        Fx.append(r.Fx_N[0])
+    slopes = np.diff(Fx) / np.diff(kappa)  # [N per unit slip]
+    assert slopes.min() > 0 and abs(slopes[1] / slopes[0] - 1) < 0.02, slopes
