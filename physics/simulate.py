@@ -206,7 +206,8 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
         Slip ratio kappa = (Omega R_e - V) / V [-], |kappa| < 1, > 0 driving, < 0 braking;
         with the kinematic tread shear R_e is the free-rolling radius, so 0 is free rolling.
     wear_m : array_like
-        Tread wear [m], 0 <= wear < params.l.
+        Tread wear [m], 0 <= wear < params.l. Converges down to about 0.8 mm of tread left; below
+        about 0.3 mm (a bald tread) most traces raise RuntimeError (docs/physics.md, Sec. 6.4).
     n_angles : int
         Points per revolution of the output trace (>= 2 n_modes + 2).
     load_grid : int
@@ -227,6 +228,8 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     ------
     ValueError
         Naming the first invalid input, before any computation.
+    RuntimeError
+        A trace whose ring-brush fixed point does not converge even without static friction.
 
     Examples
     --------
