@@ -107,9 +107,9 @@ def test_paper_exact_tire_selects_the_paper_model():
 
 @pytest.mark.parametrize(
     ("overrides", "key"),
-    [  # converges at slip 0 and the top speed (the old check), not at the extreme slip ratios
-        (["sampling.load_N.min=9000", "sampling.load_N.max=9000", "sampling.pressure_kPa.min=10",
-          "sampling.pressure_kPa.max=10"], "sampling.load_N.max = 9000 N is too high for sampling.pressure_kPa.min"),
+    [  # converges at slip 0 and the top speed (the old check), not at every extreme slip ratio
+        (["sampling.load_N.min=12000", "sampling.load_N.max=12000", "sampling.pressure_kPa.min=30",
+          "sampling.pressure_kPa.max=30"], "sampling.load_N.max = 12000 N is too high for sampling.pressure_kPa.min"),
         # levels that the manifest's 6-digit keys would merge, and plans of millions of levels
         (["sampling.wear_levels_mm.values=[1.0000001,1.0000002]"], "sampling.wear_levels_mm.values"),
         (["sampling.wear_levels_mm.step=1e-7"], "sampling.wear_levels_mm.step"),
