@@ -54,7 +54,7 @@ INNER_MAX_VERTICAL = 2
 INNER_GAIN = 0.03
 #: ... except for a trace that cycled and is solved again (:func:`physics.fixedpoint.solve_stage`):
 #: on a tread worn below about 1 mm the stiff layer makes the single step overshoot (docs/physics.md,
-#: Sec. 6.4), and INNER_MAX_RETRY steps per ring solution converge it.
+#: Sec. 6.4), and up to INNER_MAX_RETRY steps per ring solution converge most such traces.
 INNER_MAX_RETRY = 4
 
 

@@ -77,7 +77,7 @@ def solve_stage(step, prob, x, what, mu_d):
     Sec. 6.4). mu_s = mu_d has no hysteresis (it converges, except on a tread worn below about
     1 mm). A map that builds its bristle bounds itself reads ``rows.mu_s_used``; a fixed
     ``rows.bristles`` field is rescaled. A problem with ``retry_inner_max`` (the conforming
-    contact) first solves such traces again at mu_s, with that many contact Newton steps between
+    contact) first solves such traces again at mu_s, with up to that many contact Newton steps between
     two ring solutions (``rows.inner_max``), and keeps them for the lowered coefficients: a tread
     worn below about 1 mm cycles in its stiff contact, not in its stick/slip state.
     """
