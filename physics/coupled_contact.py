@@ -267,11 +267,16 @@ class _Maps:
 
     def _refresh(self, r):
         """D(Omega = V mu) again for the traces whose mu has moved by D_REFRESH of itself (mu is an
-        unknown); per trace, so that a trace's D does not depend on the other traces of the call."""
+        unknown); per trace, so that a trace's D does not depend on the other traces of the call.
+        An iterate past the ring's critical speed (a diverging mu on a nearly bald tread, whose
+        contact has not converged) keeps its D: such a trace fails to converge, a RuntimeError."""
         moved = np.flatnonzero(~(np.abs(r.mu - r.mu_D) <= D_REFRESH * r.mu))
+        omega = (r.V[moved] * r.mu[moved])[:, None]
+        ok = r.D_of.take(moved).admits(omega)
+        moved, omega = moved[ok], omega[ok]
         if moved.size:
             r.D = r.D.copy()  # rows of another Rows may share it
-            r.D[moved] = r.D_of.take(moved)((r.V[moved] * r.mu[moved])[:, None])
+            r.D[moved] = r.D_of.take(moved)(omega)
             r.mu_D = r.mu_D.copy()
             r.mu_D[moved] = r.mu[moved]
             r.weights = None

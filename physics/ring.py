@@ -132,6 +132,10 @@ class _DynamicStiffness:
             raise ValueError("omega_rad_s is above the ring's critical speed (a modal stiffness k_n <= 0)")
         return self.K + 1j * (self.n * omega_rad_s) * np.sqrt(self.m2z * k_rot)
 
+    def admits(self, omega_rad_s):
+        """Per row: whether omega_rad_s [rad/s] (B, 1) lies below the ring's critical speed (every k_n > 0)."""
+        return np.all(self.k0 + omega_rad_s**2 * self.k2 > 0, axis=-1)
+
     def take(self, rows):
         def part(v):
             return v[rows] if np.ndim(v) == 2 and v.shape[0] > 1 else v

@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from physics import TireParameters, point_load_response, ring_response
 from physics.reference import finite_difference_response
-from physics.ring import _dynamic_stiffness
+from physics.ring import _dynamic_stiffness, dynamic_stiffness_of_speed
 
 P0 = 2.1e5
 SIG = 0.08  # width of the smooth test loads [rad]
@@ -171,3 +171,15 @@ def test_point_load_response_rejects_bad_input(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         point_load_response(**args)
+
+
+def test_the_critical_speed_is_where_the_first_mode_loses_its_stiffness():
+    """Omega_c^2 = (k_v + k_w) / (2 rho b h) (the n = 1 rigid-body mode; higher modes stiffen with
+    speed): D(Omega) admits speeds below it per row and refuses them above it."""
+    p = TireParameters()
+    om_c = np.sqrt((p.k_v + p.k_w) / (2 * p.rho * p.b * p.h))
+    D = dynamic_stiffness_of_speed(p, np.array([[P0], [P0]]), np.arange(61))
+    assert D.admits(np.array([[0.99 * om_c], [1.01 * om_c]])).tolist() == [True, False]
+    D(np.array([[0.99 * om_c], [0.5 * om_c]]))
+    with pytest.raises(ValueError, match="critical speed"):
+        D(np.array([[0.99 * om_c], [1.01 * om_c]]))

@@ -379,3 +379,13 @@ def test_a_tread_worn_to_half_a_millimetre_converges_on_the_branch_of_small_slip
         Fx.append(r.Fx_N[0])
     slopes = np.diff(Fx) / np.diff(kappa)  # [N per unit slip]
     assert slopes.min() > 0 and abs(slopes[1] / slopes[0] - 1) < 0.02, slopes
+
+
+def test_a_bald_tread_that_does_not_converge_raises_runtime_error_not_a_bad_input_error():
+    """0.05 mm of tread left, 6.4 kN, 31 m/s: a valid input whose fixed point does not converge. Its
+    free-rolling iterate diverged past the ring's critical speed and the D refresh raised ValueError
+    ("omega_rad_s is above the ring's critical speed"), the error of a bad input; now the iterate
+    keeps its D and the trace fails as a non-convergence."""
+    P = TireParameters()
+    with pytest.raises(RuntimeError, match="did not converge"):
+        simulate_batch(P, 6433.21, 2.027636e5, 30.98576, -0.0118211, P.l - 0.05e-3, n_angles=128)
