@@ -387,5 +387,5 @@ def test_a_bald_tread_that_does_not_converge_raises_runtime_error_not_a_bad_inpu
     ("omega_rad_s is above the ring's critical speed"), the error of a bad input; now the iterate
     keeps its D and the trace fails as a non-convergence."""
     P = TireParameters()
-    with pytest.raises(RuntimeError, match="did not converge"):
+    with pytest.raises(RuntimeError, match=r"\(free rolling\).*did not converge"):
         simulate_batch(P, 6433.21, 2.027636e5, 30.98576, -0.0118211, P.l - 0.05e-3, n_angles=128)
