@@ -271,12 +271,14 @@ class _Maps:
         An iterate past the ring's critical speed (a diverging mu on a nearly bald tread, whose
         contact has not converged) keeps its D: such a trace fails to converge, a RuntimeError."""
         moved = np.flatnonzero(~(np.abs(r.mu - r.mu_D) <= D_REFRESH * r.mu))
-        omega = (r.V[moved] * r.mu[moved])[:, None]
-        ok = r.D_of.take(moved).admits(omega)
-        moved, omega = moved[ok], omega[ok]
+        if moved.size:
+            omega, D_of = (r.V[moved] * r.mu[moved])[:, None], r.D_of.take(moved)
+            ok = D_of.admits(omega)
+            if not ok.all():
+                moved, omega, D_of = moved[ok], omega[ok], D_of.take(np.flatnonzero(ok))
         if moved.size:
             r.D = r.D.copy()  # rows of another Rows may share it
-            r.D[moved] = r.D_of.take(moved)(omega)
+            r.D[moved] = D_of(omega)
             r.mu_D = r.mu_D.copy()
             r.mu_D[moved] = r.mu[moved]
             r.weights = None

@@ -127,14 +127,17 @@ class _DynamicStiffness:
         self.K, self.k0, self.k2, self.m2z, self.n = K, k0, k2, m2z, n
 
     def __call__(self, omega_rad_s):
-        k_rot = self.k0 + omega_rad_s**2 * self.k2
+        k_rot = self._k_rot(omega_rad_s)
         if np.any(k_rot <= 0):
             raise ValueError("omega_rad_s is above the ring's critical speed (a modal stiffness k_n <= 0)")
         return self.K + 1j * (self.n * omega_rad_s) * np.sqrt(self.m2z * k_rot)
 
     def admits(self, omega_rad_s):
         """Per row: whether omega_rad_s [rad/s] (B, 1) lies below the ring's critical speed (every k_n > 0)."""
-        return np.all(self.k0 + omega_rad_s**2 * self.k2 > 0, axis=-1)
+        return np.all(self._k_rot(omega_rad_s) > 0, axis=-1)
+
+    def _k_rot(self, omega_rad_s):  # k_n of Eq. 47 at the speed
+        return self.k0 + omega_rad_s**2 * self.k2
 
     def take(self, rows):
         def part(v):
