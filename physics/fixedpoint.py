@@ -199,7 +199,7 @@ def anderson(step, prob, x, what):
     raise AssertionError("unreachable: every row stops by MAX_ITER_SLOW")
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mix(g, x, f, g_prev, tol, mixing, fallback, plain, r_prev, res, x_new):
     """One Anderson(1) update per row, fused: f = g - x (into ``f``, which holds f_prev on entry),
     ``res`` = max |f| / tol, ``plain`` |= res > r_prev / 2 (with ``fallback``), and ``x_new`` =

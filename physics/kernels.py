@@ -38,7 +38,7 @@ def force_step(residual, slope, mu, mu_free):
     return mu - min(max(mu - st, mu_free * (1.0 - FORCE_KAPPA_MAX)), mu_free * (1.0 + FORCE_KAPPA_MAX))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lu(M, piv, n):
     """LU factorisation of M in place with partial pivoting (row swaps in piv)."""
     for k in range(n):
@@ -59,7 +59,7 @@ def _lu(M, piv, n):
                     M[i, j] -= f * M[k, j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lu_solve(LU, piv, b, n):
     """Solve with the factors of :func:`_lu`, b overwritten by the solution."""
     for k in range(n):  # the row swaps first (the factors' rows are in their final order)
@@ -76,7 +76,7 @@ def _lu_solve(LU, piv, b, n):
         b[k] = s / LU[k, k]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def modal_amplitudes(Fv, pr, w_lo, w_hi, ir, ii, cs):
     """C = (F_vert + F_shear) / D into cs = [Re C, -Im C] (B, 2(N+1)), the synthesis's input.
 
@@ -93,14 +93,14 @@ def modal_amplitudes(Fv, pr, w_lo, w_hi, ir, ii, cs):
             cs[b, N1 + n] = -(Fr * ii[b, n] + Fi * ir[b, n])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _interp(vec, i4, w4, j):
     """Cubic interpolation of coarse node values at fine point j."""
     k = i4[j]
     return w4[j, 0] * vec[k] + w4[j, 1] * vec[k + 1] + w4[j, 2] * vec[k + 2] + w4[j, 3] * vec[k + 3]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _newton(W, q, rho, Fz, R0, kt, A, sec, dx, left, t, inv_S, i4, w4, q_out, qw, LU, piv, sig, rhs, Az, T, v):
     """One contact Newton step (see physics.conforming.newton_step); returns (residual, rho_new).
 
@@ -205,7 +205,7 @@ def _newton(W, q, rho, Fz, R0, kt, A, sec, dx, left, t, inv_S, i4, w4, q_out, qw
     return res, rho + d_rho
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def stick_slip(E, P, bs, bd, j0, j1, g, dedmu, slide):
     """Bristle deflection g from the adhesion deflection E on points j0..j1 (physics.shear.BristleField).
 
@@ -244,7 +244,7 @@ def stick_slip(E, P, bs, bd, j0, j1, g, dedmu, slide):
         slide[j] = 1.0 - theta
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _coarse_change(q_new, q, left, t, inv_S, z):
     """z = Psi^T (q_new - q): the coarse pressure change (m,)."""
     z[:] = 0.0
@@ -256,7 +256,7 @@ def _coarse_change(q_new, q, left, t, inv_S, z):
             z[I + 1] += t[j] * dq * inv_S[I + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _matvec(A, z, out):  # out = A z
     for I in range(A.shape[0]):
         s = 0.0
@@ -265,7 +265,7 @@ def _matvec(A, z, out):  # out = A z
         out[I] = s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def conforming_step(mode, W, Kp, Cr, Ci, q, rho, q_w, Fz, R0, kt, kx, z_t, mu, first, mu_s, mu_d, kappa, e_force,
                     mu_free, rows, A, A_K, LU, piv, sig, x, sec, dx, R, left, t, inv_S, i4, w4, gain, tol_q, max_inner,
                     g, slide, x_le, x_te, overflow, res_q, step):

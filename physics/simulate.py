@@ -21,9 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
-from .block import WINDOW_GROWTH, contact_window, solve_block
+from .block import THREADPOOLS, WINDOW_GROWTH, block_threads, contact_window, solve_block, solve_side_by_side
 from .contact import unitire_shape
 from .footprint import A_MAX_OVER_R0, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
@@ -32,7 +31,6 @@ from .ring import _fourier_basis
 __all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate_batch_at_force", "simulate"]
 
 _BLOCK = 1024  # traces per internal block
-_THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
 _RESULT_FIELDS = ("contact_half_length_m", "deflection_m", "Fx_N", "sliding_fraction", "omega_rad_s",
                   "rolling_radius_m", "static_friction_used", "slip_ratio")
 
@@ -188,7 +186,8 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
 
 
 def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m,
-                   n_angles: int = 1024, load_grid: int = 2048, **per_trace) -> SimulationResult:
+                   n_angles: int = 1024, load_grid: int = 2048,
+                   threads: int | None = None, **per_trace) -> SimulationResult:
     """Liner strain traces for many operating points at once.
 
     Parameters
@@ -212,6 +211,9 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
         Points per revolution of the output trace (>= 2 n_modes + 2).
     load_grid : int
         Points per revolution of the grid on which the contact loads are integrated.
+    threads : int or None
+        Threads solving the call's blocks of 1024 traces side by side (>= 1; the result does not depend
+        on it). None: as many as BLAS may use (1 under ``threadpool_limits(1)``, OMP_NUM_THREADS=1).
     **per_trace : array_like
         Per-trace values of any scalar field of :class:`TireParameters` (``mu_s``, ``mu_d``,
         ``k_x``, ``zeta``, ``k_w``, ``k_v``, ``E``, ``unitire_n``, ``unitire_lambda``,
@@ -242,11 +244,12 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     """
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angles, per_trace)
     _check_load_grid(load_grid, c, p)
-    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
+    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid, threads)
 
 
 def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_mps, Fx_N, wear_m,
-                            n_angles: int = 1024, load_grid: int = 2048, **per_trace) -> SimulationResult:
+                            n_angles: int = 1024, load_grid: int = 2048,
+                            threads: int | None = None, **per_trace) -> SimulationResult:
     """Liner strain traces at demanded longitudinal forces: the slip ratio is solved for.
 
     The same model as :func:`simulate_batch` (arguments alike, ``Fx_N`` in place of
@@ -273,7 +276,7 @@ def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_m
                          "F_x(kappa) is explicit: invert it, or use simulate_batch)")
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, 0.0, wear_m, n_angles, per_trace, Fx_N=Fx_N)
     _check_load_grid(load_grid, c, p)
-    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid)
+    return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid, threads)
 
 
 #: A prescribed contact spans at least this many load-grid steps (its load integrates to within 1 %).
@@ -291,11 +294,11 @@ def _check_load_grid(load_grid, c, p):
                              f"contact), got {np.min(c['contact_half_length_m']):g}")
 
 
-def _simulate_columns(nm, B, c, p, n_angles, load_grid):
-    """simulate_batch on validated columns: blocks of traces, then the strain at the output angles."""
-    # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass.
-    # The block's matrix products are small, so threaded BLAS costs more than it gains
-    # (measured 3x slower on 2 busy cores); parallelise over processes instead.
+def _simulate_columns(nm, B, c, p, n_angles, load_grid, threads=None):
+    """simulate_batch on validated columns: blocks of traces on ``threads`` threads, then the strain."""
+    threads = block_threads(threads)  # (checked before any work)
+    # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass. The
+    # block's products are small, so threaded BLAS loses (3x slower on 2 busy cores): blocks run side by side.
     out = {k: np.empty(B) for k in _RESULT_FIELDS}
     spectra = np.empty((B, 2 * nm + 2))  # liner-strain Fourier coefficients, real then imaginary
 
@@ -315,7 +318,7 @@ def _simulate_columns(nm, B, c, p, n_angles, load_grid):
             _solve_rows(idx[overflow], window_scale * WINDOW_GROWTH)
 
     blocks = [slice(s, min(s + _BLOCK, B)) for s in range(0, B, _BLOCK)]
-    with _THREADPOOLS.limit(limits=1, user_api="blas"):
+    with THREADPOOLS.limit(limits=1, user_api="blas"):
         rings = p["contact"] == "conforming" and np.ndim(p["R"]) == 2
         if p["tread_shear"] == "slip_only" and p["contact"] == "prescribed" or B <= _BLOCK and not rings:
             order = None
@@ -338,18 +341,15 @@ def _simulate_columns(nm, B, c, p, n_angles, load_grid):
                                                       pb["R"] + 0.5 * pb["h"] + l_cur, nm)
                 c = {**c, "contact_half_length_m": a}
             order = np.argsort(c["contact_half_length_m"][:, 0], kind="stable")
-        for sl in blocks:
-            idx = sl if order is None else order[sl]
-            cb, pb = rows(idx)
-            _solve_rows(np.arange(B)[idx], 1.0)
+        jobs = [np.arange(B)[sl if order is None else order[sl]] for sl in blocks]
+        solve_side_by_side(lambda idx: _solve_rows(idx, 1.0), jobs, threads)
     # Strain at the output angles (Eq. 59): eps = Re sum S_n exp(i n phi), one real product. A
     # large product: here threaded BLAS pays (the caller's limit applies, e.g. 1 thread per worker).
     strain = np.empty((B, n_angles))
     cos_sin = _fourier_basis((-np.pi, 2 * np.pi / n_angles, n_angles), nm).T  # (2(N+1), K)
     for sl in blocks:
         np.matmul(spectra[sl], cos_sin, out=strain[sl])
-    phi_out = -np.pi + 2 * np.pi * np.arange(n_angles) / n_angles
-    return SimulationResult(phi=phi_out, strain=strain, **out)
+    return SimulationResult(phi=-np.pi + 2 * np.pi * np.arange(n_angles) / n_angles, strain=strain, **out)
 
 
 def _simulate_block(p, c, nm, load_grid, window_scale=1.0):

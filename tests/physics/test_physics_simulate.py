@@ -228,6 +228,9 @@ def test_modes_converge_for_paper_case():
         (dict(footprint_centre_ratio=3.0), "footprint_centre_ratio"),
         (dict(speed_mps=np.array([10.0, 200.0])), r"speed_mps must lie in \[0, 15\d\.\d\) m/s \(the ring's critical"),
         (dict(load_N=True), "load_N must be a number, got a boolean"),
+        (dict(threads=0), r"threads must be an integer >= 1 or None"),
+        (dict(threads=2.0), "threads"),
+        (dict(threads=True), "threads"),
         (dict(load_N=np.array([3000.0, 60000.0])), r"load_N too high for pressure_Pa.*=60000, pressure_Pa=210000"),
     ],
 )
@@ -389,3 +392,32 @@ def test_a_bald_tread_that_does_not_converge_raises_runtime_error_not_a_bad_inpu
     P = TireParameters()
     with pytest.raises(RuntimeError, match=r"\(free rolling\).*did not converge"):
         simulate_batch(P, 6433.21, 2.027636e5, 30.98576, -0.0118211, P.l - 0.05e-3, n_angles=128)
+
+
+def test_blocks_solved_side_by_side_on_threads_give_the_same_bits():
+    """``threads`` only sets how many of a call's blocks are solved at once: the traces, forces and
+    diagnostics are bit-identical to one thread (given slip and demanded F_x), a failing block
+    raises its own error, and by default a caller that limits BLAS to one thread gets one. Per-trace
+    ring radii make one block per radius, so a few traces give several blocks."""
+    from threadpoolctl import threadpool_limits
+
+    from physics.block import block_threads
+
+    P = TireParameters()
+    rng = np.random.default_rng(5)
+    n = 30
+    c = dict(load_N=rng.uniform(2000, 6500, n), pressure_Pa=rng.uniform(1.8e5, 2.6e5, n),
+             speed_mps=rng.uniform(3, 40, n), wear_m=rng.uniform(0, 0.006, n), R=rng.choice([0.295, 0.3023, 0.31], n))
+    slip = rng.uniform(-0.1, 0.1, n)
+    for solve, extra in ((simulate_batch, {"slip_ratio": slip}), (simulate_batch_at_force, {"Fx_N": 2000 * slip})):
+        one, three = (solve(P, n_angles=256, threads=t, **c, **extra) for t in (1, 3))
+        for field in ("strain", "Fx_N", "rolling_radius_m", "contact_half_length_m", "static_friction_used"):
+            assert np.array_equal(getattr(one, field), getattr(three, field)), field
+    bald = dict(load_N=[3800.0, 6433.21], pressure_Pa=[P210, 2.027636e5], speed_mps=[V40, 30.98576],
+                slip_ratio=[0.0, -0.0118211], wear_m=[0.0, P.l - 0.05e-3], R=[0.31, 0.3023])
+    with pytest.raises(RuntimeError, match=r"\(free rolling\).*did not converge"):
+        simulate_batch(P, n_angles=128, threads=2, **bald)
+    with threadpool_limits(limits=1, user_api="blas"):
+        assert block_threads(None) == 1
+    with threadpool_limits(limits=2, user_api="blas"):
+        assert block_threads(None) == 2
