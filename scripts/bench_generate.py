@@ -12,9 +12,10 @@ figure and manifest). Extra arguments are Hydra overrides.
 It then times one in-process ``physics.simulate_batch`` call (one thread) on the first
 ``--reference-traces`` operating points of the dataset just written (the same model and mix),
 prints the end-to-end rate over that rate (the generation / physics ratio: 2 workers on 2 cores
-can reach about 2), and where the workers' time went: the operating-point draw, the physics, the
-sensor model, and the rest of the shard phase (labels, writing, checksums, start-up, idle); and
-the parent's finalising (combined labels, data card, figure, manifest).
+can reach about 2) and over the same call on every core (``threads``), and where the workers'
+time went: the operating-point draw, the physics, the sensor model, and the rest of the shard
+phase (labels, writing, checksums, start-up, idle); and the parent's finalising (combined labels,
+data card, figure, manifest).
 """
 
 from __future__ import annotations
@@ -66,11 +67,12 @@ def main() -> None:
         total = time.perf_counter() - t0
         size = sum(f.stat().st_size for f in Path(out).iterdir() if f.is_file())
         phases = _worker_phases(Path(out))
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
         ref_n, ref_s = _in_process(cfg, Path(out), args.reference_traces, args.n_angles)
+        _, all_s = _in_process(cfg, Path(out), args.reference_traces, args.n_angles, threads=cores)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"machine: {cores} core(s) available; load average {os.getloadavg()[0]:.2f}")
     print(f"traces: {summary['generated']} x {args.n_angles} angles, {size / 1e6:.0f} MB on disk")
     if args.n_drives is not None:
@@ -83,6 +85,8 @@ def main() -> None:
     print(f"in process: {ref_s:.2f} s  {ref_rate:,.0f} traces/s (one simulate_batch call, one thread, "
           f"{ref_n} of these operating points)")
     print(f"generation / physics ratio: {summary['generated'] / total / ref_rate:.2f} (end to end over in process)")
+    print(f"in process on {cores} threads: {all_s:.2f} s  {ref_n / all_s:,.0f} traces/s "
+          f"(simulate_batch(threads={cores}); end to end over it: {summary['generated'] / total * all_s / ref_n:.2f})")
     workers = cfg.workers or cores
     busy = min(workers, cores) * summary["seconds"]
     rest = busy - sum(phases.values())
@@ -105,8 +109,9 @@ def _worker_phases(out: Path) -> dict:
     return sums
 
 
-def _in_process(cfg, out: Path, n: int, n_angles: int) -> tuple[int, float]:
-    """(traces, seconds) of one single-threaded simulate_batch call on the dataset's first n points."""
+def _in_process(cfg, out: Path, n: int, n_angles: int, threads: int = 1) -> tuple[int, float]:
+    """(traces, seconds) of one simulate_batch call on the dataset's first n points (BLAS on one
+    thread; the call's blocks on ``threads``)."""
     labels = open_dataset(out).labels
     n = min(n, len(labels))
     inputs = physics_inputs({c: labels[c].to_numpy()[:n] for c in labels.columns})
@@ -114,7 +119,7 @@ def _in_process(cfg, out: Path, n: int, n_angles: int) -> tuple[int, float]:
     job, _ = (build_drive_job if plain.get("layout") == "drives" else build_job)(plain)
     with threadpool_limits(1):
         t0 = time.perf_counter()
-        simulate_batch(job.tire, **inputs, n_angles=n_angles, load_grid=job.load_grid)
+        simulate_batch(job.tire, **inputs, n_angles=n_angles, load_grid=job.load_grid, threads=threads)
         return n, time.perf_counter() - t0
 
 

@@ -87,7 +87,10 @@ def main() -> None:
     for q in (p, PAPER_EXACT):
         simulate_batch(q, **random_conditions(2048, seed=99))  # warm caches
 
-    print("simulate_batch (1024 angles, 60 modes, contact solve included)")
+    from physics.block import block_threads
+
+    print(f"simulate_batch (1024 angles, 60 modes, contact solve included; blocks of 1024 traces on up to "
+          f"{block_threads(None)} threads, as many as BLAS may use)")
     print("ratio = default / paper throughput from the same run (wall clock; 'cpu' from the "
           "process's CPU time, less sensitive to other jobs on a shared machine)")
     print(f"{'batch':>8} {'default [s]':>12} {'traces/s':>10} {'paper [s]':>10} {'traces/s':>10}"
