@@ -9,10 +9,7 @@ its result. Unit-free (SI), no loop over traces.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
 from .bases import vertical_forces
 from .conforming import window_half_length
@@ -23,43 +20,10 @@ from .footprint import A_MAX_OVER_R0, check_contact_fits, shape_factors, solve_c
 from .ring import _dynamic_stiffness, _generalised_forces
 from .tread import radial_stiffness, shear_stiffness
 
-__all__ = ["solve_block", "contact_window", "block_threads", "solve_side_by_side"]
-
-THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
+__all__ = ["solve_block", "contact_window"]
 
 #: Growth of the conforming contact's load grid when a contact reaches its ends.
 WINDOW_GROWTH = 1.6
-
-
-def block_threads(threads) -> int:
-    """``threads`` of :func:`physics.simulate_batch` checked (ValueError), or for None as many as the
-    caller lets BLAS use now (1 under ``threadpool_limits(1)`` or OMP_NUM_THREADS=1, as in the
-    dataset workers)."""
-    if threads is None:
-        return min([lib["num_threads"] for lib in THREADPOOLS.info() if lib["user_api"] == "blas"] or [1])
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise ValueError(f"threads must be an integer >= 1 or None (as many as BLAS may use), got {threads!r}")
-    return int(threads)
-
-
-def solve_side_by_side(solve, jobs, threads: int) -> None:
-    """``solve(job)`` for every job, on up to ``threads`` threads; the first failing job's error.
-
-    The blocks of one call are independent (each solves its own rows alone), so the results do
-    not depend on the threads; the compiled kernels and the BLAS products release the GIL, and a
-    block's Python bookkeeping is about a tenth of its time. Jobs not yet started when one fails
-    are dropped.
-    """
-    if threads <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            solve(job)
-        return
-    pool = ThreadPoolExecutor(min(threads, len(jobs)), thread_name_prefix="physics-block")
-    try:
-        for future in [pool.submit(solve, job) for job in jobs]:
-            future.result()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def contact_window(p, c, nm):

@@ -22,11 +22,12 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .block import THREADPOOLS, WINDOW_GROWTH, block_threads, contact_window, solve_block, solve_side_by_side
+from .block import WINDOW_GROWTH, contact_window, solve_block
 from .contact import unitire_shape
 from .footprint import A_MAX_OVER_R0, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
 from .ring import _fourier_basis
+from .threads import blas_on_one_thread, block_threads, solve_side_by_side
 
 __all__ = ["OperatingCondition", "SimulationResult", "simulate_batch", "simulate_batch_at_force", "simulate"]
 
@@ -212,7 +213,7 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
     load_grid : int
         Points per revolution of the grid on which the contact loads are integrated.
     threads : int or None
-        Threads solving the call's blocks of 1024 traces side by side (>= 1; the result does not depend
+        Threads solving the call's blocks (up to 1024 traces) side by side (>= 1; the result does not depend
         on it). None: as many as BLAS may use (1 under ``threadpool_limits(1)``, OMP_NUM_THREADS=1).
     **per_trace : array_like
         Per-trace values of any scalar field of :class:`TireParameters` (``mu_s``, ``mu_d``,
@@ -297,8 +298,7 @@ def _check_load_grid(load_grid, c, p):
 def _simulate_columns(nm, B, c, p, n_angles, load_grid, threads=None):
     """simulate_batch on validated columns: blocks of traces on ``threads`` threads, then the strain."""
     threads = block_threads(threads)  # (checked before any work)
-    # Work in blocks: the per-trace arrays of a block stay in cache, which beats one huge pass. The
-    # block's products are small, so threaded BLAS loses (3x slower on 2 busy cores): blocks run side by side.
+    # Work in blocks: a block's per-trace arrays stay in cache (beats one huge pass); physics.threads runs them.
     out = {k: np.empty(B) for k in _RESULT_FIELDS}
     spectra = np.empty((B, 2 * nm + 2))  # liner-strain Fourier coefficients, real then imaginary
 
@@ -318,7 +318,7 @@ def _simulate_columns(nm, B, c, p, n_angles, load_grid, threads=None):
             _solve_rows(idx[overflow], window_scale * WINDOW_GROWTH)
 
     blocks = [slice(s, min(s + _BLOCK, B)) for s in range(0, B, _BLOCK)]
-    with THREADPOOLS.limit(limits=1, user_api="blas"):
+    with blas_on_one_thread():
         rings = p["contact"] == "conforming" and np.ndim(p["R"]) == 2
         if p["tread_shear"] == "slip_only" and p["contact"] == "prescribed" or B <= _BLOCK and not rings:
             order = None

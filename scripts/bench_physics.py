@@ -87,7 +87,7 @@ def main() -> None:
     for q in (p, PAPER_EXACT):
         simulate_batch(q, **random_conditions(2048, seed=99))  # warm caches
 
-    from physics.block import block_threads
+    from physics.threads import block_threads
 
     print(f"simulate_batch (1024 angles, 60 modes, contact solve included; blocks of 1024 traces on up to "
           f"{block_threads(None)} threads, as many as BLAS may use)")

@@ -401,7 +401,7 @@ def test_blocks_solved_side_by_side_on_threads_give_the_same_bits():
     ring radii make one block per radius, so a few traces give several blocks."""
     from threadpoolctl import threadpool_limits
 
-    from physics.block import block_threads
+    from physics.threads import block_threads
 
     P = TireParameters()
     rng = np.random.default_rng(5)
@@ -421,3 +421,90 @@ def test_blocks_solved_side_by_side_on_threads_give_the_same_bits():
         assert block_threads(None) == 1
     with threadpool_limits(limits=2, user_api="blas"):
         assert block_threads(None) == 2
+
+
+def test_calls_from_several_user_threads_at_once_share_one_blas_limit():
+    """Calls that overlap in time share one BLAS limit: a call that begins while another holds it
+    keeps it in force when it ends, and threads=None reads the caller's count meanwhile (not the
+    limit's one). Four real calls at once from four user threads agree with their serial solves
+    (to rounding: a limit set from a thread other than the main one does not reach OpenBLAS, whose
+    products then split over its threads) and leave the count as it was."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from threadpoolctl import threadpool_limits
+
+    from physics.threads import _blas_threads, blas_on_one_thread, block_threads
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        seen = {}
+
+        def overlapping():
+            with blas_on_one_thread():
+                seen["none"] = block_threads(None)
+
+        with blas_on_one_thread():
+            helper = threading.Thread(target=overlapping)
+            helper.start()
+            helper.join(10)
+            seen["after_helper"] = _blas_threads()
+        assert seen == {"none": 2, "after_helper": 1} and _blas_threads() == 2
+
+        P = TireParameters()
+        rng = np.random.default_rng(8)
+        calls = [dict(load_N=rng.uniform(2000, 6500, 60), pressure_Pa=2.2e5, speed_mps=rng.uniform(3, 40, 60),
+                      slip_ratio=rng.uniform(-0.08, 0.08, 60), wear_m=0.002, R=rng.choice([0.295, 0.3023, 0.31], 60))
+                 for _ in range(4)]
+        alone = [simulate_batch(P, n_angles=128, **c) for c in calls]
+        with ThreadPoolExecutor(4) as pool:
+            together = list(pool.map(lambda c: simulate_batch(P, n_angles=128, **c), calls))
+        assert block_threads(None) == 2
+    for a, b in zip(alone, together):
+        assert np.max(np.abs(a.strain - b.strain)) < 1e-12 and np.max(np.abs(a.Fx_N - b.Fx_N)) < 1e-6
+
+
+def test_side_by_side_jobs_fail_in_job_order_and_drop_the_jobs_not_started():
+    """The first failing job in job order raises, as on one thread, even when a later one fails
+    first; after a failure at most the job a free thread had already taken starts."""
+    import time
+
+    from physics.threads import solve_side_by_side
+
+    started = []
+
+    def solve(job):
+        started.append(job)
+        if job == 0:
+            time.sleep(0.3)
+        if job == 1:
+            raise ValueError("job 1")
+
+    with pytest.raises(ValueError, match="job 1"):
+        solve_side_by_side(solve, list(range(8)), threads=2)
+    assert set(started) <= {0, 1, 2}, started
+
+    def solve_two(job):
+        if job == 0:
+            time.sleep(0.2)
+            raise KeyError("job 0")
+        if job == 1:
+            raise ValueError("job 1")
+
+    with pytest.raises(KeyError, match="job 0"):
+        solve_side_by_side(solve_two, list(range(4)), threads=2)
+
+
+def test_a_call_from_an_atexit_hook_runs_its_blocks_without_threads():
+    """During interpreter shutdown no thread can start; a call from an atexit hook still solves."""
+    import subprocess
+    import sys
+
+    code = ("import atexit, numpy as np\n"
+            "from physics import TireParameters, simulate_batch\n"
+            "def last():\n"
+            "    r = simulate_batch(TireParameters(), 3800.0, 2.1e5, 11.0, 0.01, 0.0, n_angles=128, threads=2,\n"
+            "                       R=np.array([0.295, 0.31]))\n"
+            "    print('solved', r.strain.shape)\n"
+            "atexit.register(last)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "solved (2, 128)" in out.stdout, out.stderr[-2000:]
