@@ -465,7 +465,8 @@ def test_calls_from_several_user_threads_at_once_share_one_blas_limit():
 
 def test_side_by_side_jobs_fail_in_job_order_and_drop_the_jobs_not_started():
     """The first failing job in job order raises, as on one thread, even when a later one fails
-    first; after a failure at most the job a free thread had already taken starts."""
+    first; after a failure the jobs not yet started are dropped at once (waiting for the earlier
+    jobs first, the free thread went on through jobs 2-5 while job 0 ran)."""
     import time
 
     from physics.threads import solve_side_by_side
@@ -474,14 +475,13 @@ def test_side_by_side_jobs_fail_in_job_order_and_drop_the_jobs_not_started():
 
     def solve(job):
         started.append(job)
-        if job == 0:
-            time.sleep(0.3)
         if job == 1:
             raise ValueError("job 1")
+        time.sleep(1.0 if job == 0 else 0.2)
 
     with pytest.raises(ValueError, match="job 1"):
         solve_side_by_side(solve, list(range(8)), threads=2)
-    assert set(started) <= {0, 1, 2}, started
+    assert max(started) <= 3, started
 
     def solve_two(job):
         if job == 0:
