@@ -24,16 +24,16 @@ from contextlib import contextmanager
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-__all__ = ["THREADPOOLS", "blas_on_one_thread", "block_threads", "solve_side_by_side"]
+__all__ = ["blas_on_one_thread", "block_threads", "solve_side_by_side"]
 
-THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
+_THREADPOOLS = ThreadpoolController()  # inspected once: per-call inspection costs about 2 ms
 
 _LOCK = threading.Lock()
 _HELD = {"calls": 0, "limiter": None, "caller_threads": 1}
 
 
 def _blas_threads() -> int:
-    return min([lib["num_threads"] for lib in THREADPOOLS.info() if lib["user_api"] == "blas"] or [1])
+    return min([lib["num_threads"] for lib in _THREADPOOLS.info() if lib["user_api"] == "blas"] or [1])
 
 
 @contextmanager
@@ -42,7 +42,7 @@ def blas_on_one_thread():
     with _LOCK:
         if _HELD["calls"] == 0:
             _HELD["caller_threads"] = _blas_threads()
-            _HELD["limiter"] = THREADPOOLS.limit(limits=1, user_api="blas")
+            _HELD["limiter"] = _THREADPOOLS.limit(limits=1, user_api="blas")
         _HELD["calls"] += 1
     try:
         yield
