@@ -215,6 +215,22 @@ _CHOICES = {"footprint": FOOTPRINT_MODELS, "tread_shear": TREAD_SHEAR_MODELS, "c
 PER_TRACE_FIELDS = tuple(_RANGES)
 
 
+def real_array(name: str, value):
+    """``value`` as a float ndarray; a ValueError naming ``name`` for a boolean, a string, a complex or
+    any other non-real value (never converted or cut to its real part) and for NaN or inf."""
+    import numpy as np
+
+    kind = np.asarray(value).dtype.kind
+    if kind == "b":
+        raise ValueError(f"{name} must be a number, got a boolean")
+    if kind not in "iuf":
+        raise ValueError(f"{name} must be a real number or a 1-D array of them, got {value!r:.60}")
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return arr
+
+
 def check_parameter_values(values: dict, prefix: str = "") -> None:
     """Raise ``ValueError`` naming the first parameter outside its valid range.
 

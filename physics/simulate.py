@@ -25,7 +25,7 @@ import numpy as np
 from .block import WINDOW_GROWTH, contact_window, solve_block
 from .contact import unitire_shape
 from .footprint import A_MAX_OVER_R0, solve_contact_half_length
-from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values
+from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values, real_array
 from .ring import _fourier_basis
 from .threads import blas_on_one_thread, block_threads, solve_side_by_side
 
@@ -131,12 +131,7 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
         named["Fx_N"] = Fx_N
     arrays = {}
     for name, value in named.items():
-        if np.asarray(value).dtype == bool:
-            raise ValueError(f"{name} must be a number, got a boolean")
-        arr = np.asarray(value, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite")
-        arrays[name] = arr
+        arrays[name] = real_array(name, value)
     try:
         bshape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
     except ValueError:
@@ -145,6 +140,9 @@ def _prepare(params, load_N, pressure_Pa, speed_mps, slip_ratio, wear_m, n_angle
     if len(bshape) > 1:
         raise ValueError(f"inputs must be scalars or 1-D per-trace arrays, broadcast shape {bshape}")
     B = bshape[0] if bshape else 1
+    if B == 0:
+        empty = [k for k, a in arrays.items() if a.size == 0]
+        raise ValueError(f"inputs must hold at least one trace, got empty arrays: {empty}")
     cols = {k: np.broadcast_to(a, (B,)).astype(float)[:, None] for k, a in arrays.items()}
 
     def need(name, ok, rng):

@@ -4,9 +4,9 @@
     python scripts/reproduce_paper.py out_dir=runs/paper         # the same
 
 Wang et al., Sensors 2025, 25, 2490 (doi:10.3390/s25082490). Writes to ``out_dir``:
-fig11.png, fig12.png, fig13.png at the driving condition ``slip_ratio``, the same figures at free
+fig11.png, fig12.png, fig13.png at the condition ``slip_ratio`` (> 0 driving), the same figures at free
 rolling (fig11_free_rolling.png, ...), and summary.json:
-{"fig11": [case, ...], "fig12": [...], "fig13": [...] (driving condition),
+{"fig11": [case, ...], "fig12": [...], "fig13": [...] (at slip_ratio),
  "free_rolling": {"fig11": [...], "fig12": [...], "fig13": [...]}, "trends": {...}}
 (cases and trends from ``physics.studies``; every case carries ``Fx_N`` and ``rolling_radius_mm``).
 """
@@ -83,10 +83,10 @@ def check_config(cfg: DictConfig):
     naming the key); returns the tyre's :class:`physics.TireParameters`."""
     plain = OmegaConf.to_container(cfg, resolve=True)
     number(plain["speed_kmh"], "speed_kmh", 0, 400, low_open=True)
-    number(plain["slip_ratio"], "slip_ratio", -1, 1)
+    number(plain["slip_ratio"], "slip_ratio", -1, 1, low_open=True, high_open=True)  # the physics' range
     integer(plain["n_angles"], "n_angles", 64, 1 << 16)
     for i, s in enumerate(plain["trend_slip_ratios"]):
-        number(s, f"trend_slip_ratios[{i}]", -1, 1)
+        number(s, f"trend_slip_ratios[{i}]", -1, 1, low_open=True, high_open=True)
     for name in ("fig11", "fig12", "fig13"):
         for key, low in (("load_N", 0.0), ("pressure_kPa", 0.0), ("wear_mm", 0.0)):
             values = plain[name][key]
@@ -137,11 +137,16 @@ def reproduce(cfg: DictConfig) -> dict:
     return summary
 
 
+def condition(slip_ratio: float) -> str:
+    """The rolling condition of a slip ratio [-]: driving (> 0), braking (< 0) or free rolling."""
+    return "driving" if slip_ratio > 0 else "braking" if slip_ratio < 0 else "free rolling"
+
+
 def print_summary(summary: dict, out_dir: str) -> None:
     for name in ("fig11", "fig12", "fig13"):
         var = STUDY_VARIABLE[name]
-        for label, cases in (("driving", summary[name]), ("free rolling", summary["free_rolling"][name])):
-            print(f"\n{TITLES[name]}, {label} (slip ratio {cases[0]['slip_ratio']:+g})")
+        for cases in (summary[name], summary["free_rolling"][name]):
+            print(f"\n{TITLES[name]}, {condition(cases[0]['slip_ratio'])} (slip ratio {cases[0]['slip_ratio']:+g})")
             print(f"  {var:>13} tensile[ue] leading[ue] trailing[ue] contact[mm] deflection[mm]   Fx[N]  R_e[mm]")
             for c in cases:
                 print(f"  {c[var]:13g} {c['tensile_peak_ue']:11.0f} {c['leading_compressive_peak_ue']:11.0f} "

@@ -228,6 +228,11 @@ def test_modes_converge_for_paper_case():
         (dict(footprint_centre_ratio=3.0), "footprint_centre_ratio"),
         (dict(speed_mps=np.array([10.0, 200.0])), r"speed_mps must lie in \[0, 15\d\.\d\) m/s \(the ring's critical"),
         (dict(load_N=True), "load_N must be a number, got a boolean"),
+        (dict(load_N="3800"), "load_N must be a real number"),
+        (dict(load_N=3800.0 + 1j), "load_N must be a real number"),  # not cut to its real part
+        (dict(speed_mps=np.array([10.0 + 0j])), "speed_mps must be a real number"),
+        (dict(wear_m=None), "wear_m must be a real number"),
+        (dict(load_N=np.array([])), r"at least one trace.*\['load_N'\]"),
         (dict(threads=0), r"threads must be an integer >= 1 or None"),
         (dict(threads=2.0), "threads"),
         (dict(threads=True), "threads"),

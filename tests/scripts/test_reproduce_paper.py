@@ -77,6 +77,23 @@ def test_reproduce_paper_rejects_bad_tyre_override(tmp_path, capsys, monkeypatch
     assert not (tmp_path / "summary.json").exists()
 
 
+@pytest.mark.parametrize("override, key", [("trend_slip_ratios=[0.02,1.0]", "trend_slip_ratios[1]"),
+                                           ("slip_ratio=-1", "slip_ratio")])
+def test_reproduce_paper_refuses_a_slip_ratio_the_physics_refuses_before_any_figure(
+        tmp_path, capsys, monkeypatch, override, key):
+    """The physics takes slip ratios in (-1, 1): +-1 is refused by the config check, not after the figures."""
+    r = in_process("reproduce_paper.py", f"out_dir={tmp_path / 'out'}", override, capsys=capsys,
+                   monkeypatch=monkeypatch, cwd=tmp_path)
+    assert r.returncode == 2 and f"{key} must lie in (-1, 1)" in r.stderr
+    assert not list((tmp_path / "out").glob("*.png")) and not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_the_printed_condition_follows_the_slip_sign():
+    from learn.apps.reproduce_paper import condition
+
+    assert [condition(s) for s in (0.02, -0.02, 0.0)] == ["driving", "braking", "free rolling"]
+
+
 def test_trace_peaks_finds_known_extrema():
     phi = np.linspace(-np.pi, np.pi, 2001)
     e = np.exp(-(phi / 0.1) ** 2) - 0.3 * np.exp(-((phi + 0.3) / 0.05) ** 2) - 0.2 * np.exp(-((phi - 0.3) / 0.05) ** 2)
