@@ -24,7 +24,7 @@ from ..config import ConfigError
 from .drives import DrivePlan, TyrePlan
 from .fleet import Fleet
 from .job import PHYSICS_LABEL_UNITS, _cpu_count
-from .sampling import LABEL_UNITS, STIFFNESS
+from .sampling import LABEL_UNITS, STIFFNESS, corner_failure
 from .schema import load_drives
 from .sensor import SENSOR_LABEL_UNITS, SensorModel
 from .vehicle import GRAVITY_M_S2, WHEELS, Vehicle
@@ -230,14 +230,16 @@ def _check_contact(job: DriveJob) -> None:
     p = job.drive_plan.cold_kPa[0]
     var = job.tyre_plan.stiffness_variation_pct
     soft = {f: getattr(job.tire, f) * (1 - var[f] / 100) for f in ("k_w", "E")}
-    wear = np.array([job.wear_levels_mm[0], job.wear_levels_mm[-1]]) * 1e-3
-    try:
-        simulate_batch(job.tire, load, p * 1e3, job.drive_plan.max_speed_kmh / 3.6, 0.0, wear,
+
+    def solve(wear_m):
+        simulate_batch(job.tire, load, p * 1e3, job.drive_plan.max_speed_kmh / 3.6, 0.0, wear_m,
                        n_angles=2 * job.tire.n_modes + 2, **soft)
-    except (ValueError, RuntimeError) as err:  # RuntimeError: the contact solve does not converge
+
+    failure = corner_failure(solve, job.wear_levels_mm, "sampling.wear_levels_mm", job.tire)
+    if failure:
         key = "vehicle.mass_kg" if job.vehicle is not None else "fleet.classes"
         raise ConfigError(f"{key}: wheel loads up to {load:.0f} N are too high for pressure.cold_kPa.min = "
-                          f"{p:g} kPa: {str(err).splitlines()[0]}") from None
+                          f"{p:g} kPa: {failure}")
 
 
 def check_revolutions(job: DriveJob, count_key: str) -> None:

@@ -24,7 +24,8 @@ from physics.contact import unitire_coefficients
 
 from ..config import ConfigError, check_keys, number, value_range
 
-__all__ = ["SamplingPlan", "LABEL_UNITS", "physics_inputs", "wear_levels", "check_unitire", "STIFFNESS"]
+__all__ = ["SamplingPlan", "LABEL_UNITS", "physics_inputs", "wear_levels", "check_unitire", "corner_failure",
+           "STIFFNESS"]
 
 #: Order of the design dimensions; fixed, so that a dataset never depends on dict order.
 DIMENSIONS = (
@@ -199,19 +200,36 @@ class SamplingPlan:
         soft = {f: getattr(tire, f) * (1 - self.stiffness_variation_pct[f] / 100) for f in ("k_w", "E")}
         drawn = [r for r in self.regimes if r[1] > 0]
         slips = (min(r[2] for r in drawn), 0.0, max(r[3] for r in drawn))
-        wear = (self.wear_levels_mm[0], self.wear_levels_mm[-1])
         r = self.ranges
-        slip, speed, mu_s, ratio, wear = (g.ravel() for g in np.meshgrid(
-            slips, r["speed_kmh"], r["mu_s"], r["mu_d_over_mu_s"], wear, indexing="ij"))
-        try:
-            simulate_batch(tire, r["load_N"][1], r["pressure_kPa"][0] * 1e3, speed / 3.6, slip, wear * 1e-3,
-                           n_angles=256, mu_s=mu_s, mu_d=mu_s * ratio, **soft)
-        except (ValueError, RuntimeError) as err:
+
+        def solve(wear_m):
+            slip, speed, mu_s, ratio, wear = (g.ravel() for g in np.meshgrid(
+                slips, r["speed_kmh"], r["mu_s"], r["mu_d_over_mu_s"], wear_m, indexing="ij"))
+            simulate_batch(tire, r["load_N"][1], r["pressure_kPa"][0] * 1e3, speed / 3.6, slip, wear,
+                           n_angles=2 * tire.n_modes + 2, mu_s=mu_s, mu_d=mu_s * ratio, **soft)
+
+        failure = corner_failure(solve, self.wear_levels_mm, f"{where}.wear_levels_mm", tire)
+        if failure:
             raise ConfigError(
                 f"{where}.load_N.max = {r['load_N'][1]:g} N is too high for {where}.pressure_kPa.min = "
-                f"{r['pressure_kPa'][0]:g} kPa (slip ratios {slips[0]:g} to {slips[2]:g}): "
-                f"{str(err).splitlines()[0]}"
-            ) from None
+                f"{r['pressure_kPa'][0]:g} kPa (slip ratios {slips[0]:g} to {slips[2]:g}): {failure}")
+
+
+def corner_failure(solve, wear_levels_mm, wear_key: str, tire: TireParameters) -> str | None:
+    """None if ``solve(wear_m)`` runs at the shallowest and the deepest wear level, else the first line
+    of its error, naming the deepest level when a new tread solves (the wear's share of the failure)."""
+    try:
+        solve(np.array([wear_levels_mm[0], wear_levels_mm[-1]]) * 1e-3)
+        return None
+    except (ValueError, RuntimeError) as err:  # RuntimeError: the contact solve does not converge
+        failure = str(err).splitlines()[0]
+    try:
+        solve(np.zeros(1))
+    except (ValueError, RuntimeError):
+        return failure
+    left_mm = tire.l * 1e3 - wear_levels_mm[-1]
+    return (f"{failure}, at the deepest wear level {wear_levels_mm[-1]:g} mm of {wear_key} ({left_mm:.3g} mm of "
+            f"tread left; a new tread solves): lower that level, or the load")
 
 
 def check_unitire(ranges: dict, where: str) -> None:

@@ -81,6 +81,8 @@ def test_the_load_index_bounds_every_static_wheel_load(section, fleet):
     ("fleet.payload.driver_only_fraction=2", "fleet.payload.driver_only_fraction"),
     ("fleet.styles.calm.cycles.names=[nedc,ftp75,wltc_class3b]", "fleet.styles.calm.cycles.names"),
     ("fleet.styles.sporty.speed_scale.max=3", "fleet.styles.sporty.speed_scale"),
+    # 0.06 mm of tread left: the heaviest wheel fails because of the wear, and the message names the level
+    ("sampling.wear_levels_mm.values=[0,10.7]", "at the deepest wear level 10.7 mm of sampling.wear_levels_mm"),
 ])
 def test_bad_fleet_values_name_the_key_before_any_work(tmp_path, override, key):
     cfg = compose_drives_config([f"out_dir={tmp_path / 'd'}", "fleet=passenger_205_55r16", "progress=false",

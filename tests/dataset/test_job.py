@@ -115,6 +115,8 @@ def test_paper_exact_tire_selects_the_paper_model():
         (["sampling.wear_levels_mm.step=1e-7"], "sampling.wear_levels_mm.step"),
         (["sampling.wear_levels_mm.step=0.004"], "sampling.wear_levels_mm.step"),  # 1501 levels
         (["sensor.gain_error_pct_rms=30"], "sensor.gain_error_pct_rms"),  # 1 + g < 0 for 1 trace in 3000
+        # 0.06 mm of tread left: the heavy corner fails because of the wear, and the message says so
+        (["sampling.wear_levels_mm.values=[10.7]"], "at the deepest wear level 10.7 mm of sampling.wear_levels_mm"),
     ],
 )
 def test_plans_that_would_fail_or_merge_later_are_refused_up_front(tmp_path, overrides, key):
@@ -122,6 +124,12 @@ def test_plans_that_would_fail_or_merge_later_are_refused_up_front(tmp_path, ove
     with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")) as err:
         build_job(cfg)  # build_job, not run: with the old checks these would run (or hang) to the end
     assert "\n" not in str(err.value)
+
+
+def test_the_corner_check_resolves_every_mode_of_the_tyre():
+    """A tyre of 128 modes needs 258 angles: the up-front solve must not use a fixed, smaller grid."""
+    job, _ = build_job(compose_config(["tire.n_modes=128", "storage.n_angles=512"]))
+    assert job.tire.n_modes == 128
 
 
 def test_close_but_distinct_wear_levels_are_kept():
