@@ -16,7 +16,14 @@ from .conforming import window_half_length
 from .contact import brush_stress, project_on_ring, unitire_shape
 from .coupled import solve_kinematic
 from .coupled_contact import solve_conforming, start_halves
-from .footprint import A_MAX_OVER_R0, check_contact_fits, shape_factors, solve_contact_half_length
+from .footprint import (
+    A_MAX_OVER_R0,
+    MIN_CONTACT_STEPS,
+    check_contact_fits,
+    check_contact_resolved,
+    shape_factors,
+    solve_contact_half_length,
+)
 from .ring import _dynamic_stiffness, _generalised_forces
 from .tread import radial_stiffness, shear_stiffness
 
@@ -60,8 +67,11 @@ def solve_block(p, c, nm, load_grid, window_scale=1.0):
                "mu_s_used": sol["mu_s_used"], "overflow": sol["overflow"], "x_le": sol["x_le"], "x_te": sol["x_te"],
                "slip_ratio": sol["slip_ratio"]}
     else:
-        a = c["contact_half_length_m"] if "contact_half_length_m" in c else solve_contact_half_length(
-            p, Fz, pressure, l_cur, R0, nm)
+        if "contact_half_length_m" in c:  # given (checked up front) or solved by the caller
+            a = c["contact_half_length_m"]
+        else:
+            a = solve_contact_half_length(p, Fz, pressure, l_cur, R0, nm)
+        check_contact_resolved(Fz, pressure, a, MIN_CONTACT_STEPS * h * p["R"], load_grid)
         n_u, lam = shape_factors(p, Fz, pressure, a)
         # Uniform load grid spanning the largest contact; smaller contacts are zero beyond a. Round
         # up so that cached bases are reused: coarsely for the slip-only brush (as before issue 9),

@@ -50,6 +50,8 @@ _GAUSS_NODES = 16  # Gauss-Legendre nodes in u for the contact fixed point
 _TABLE_POINTS = 512  # influence-function table over 0 <= phi <= _TABLE_PHI_MAX
 _TABLE_PHI_MAX = 0.6  # rad; above any contact angle a / R allowed by A_MAX_OVER_R0
 A_MAX_OVER_R0 = 0.45  # a contact half-length beyond this is not a tyre any more
+#: A prescribed contact spans at least this many load-grid steps (its load integrates to within 1 %).
+MIN_CONTACT_STEPS = 8
 _FIXED_POINT_TOL_M = 1e-12  # per trace (each stops at its own): a to rounding, whatever the batch
 _FIXED_POINT_MAX_ITER = 60
 
@@ -185,15 +187,22 @@ def solve_contact_half_length(p, Fz, pressure, l_cur, R0, n_modes):
 
     a = contact_half_length(Fz / 2.0e5)  # start from a 200 kN/m tyre
     done = np.zeros(np.shape(a), bool)  # a converged trace keeps its a: it does not depend on the others
-    for _ in range(_FIXED_POINT_MAX_ITER):
+    for k in range(2 * _FIXED_POINT_MAX_ITER):
+        # Plain steps first; a trace still open after them (a soft tyre: the load-dependent shape makes
+        # the map oscillate, slope near -1) takes half steps, which contract such a map quickly.
         a_next = contact_half_length(deflection(a))
+        if k >= _FIXED_POINT_MAX_ITER:
+            a_next = 0.5 * (a + a_next)
         new = ~done & (np.abs(a_next - a) < _FIXED_POINT_TOL_M)
         a = np.where(done, a, a_next)
         done |= new
         if done.all():
             break
     else:
-        raise RuntimeError("contact half-length fixed point did not converge")
+        i = np.flatnonzero(~np.broadcast_to(done, np.shape(Fz)))[0]
+        at = np.ravel(Fz)[i], np.ravel(np.broadcast_to(pressure, np.shape(Fz)))[i]
+        raise ValueError(f"load_N and pressure_Pa: the prescribed contact's length has no fixed point at "
+                         f"load_N={at[0]:g}, pressure_Pa={at[1]:g}; raise the pressure or lower the load")
     check_contact_fits(Fz, pressure, a >= A_MAX_OVER_R0 * R0 * (1 - 1e-9))
     return a
 
@@ -207,3 +216,17 @@ def check_contact_fits(load_N, pressure_Pa, too_long) -> None:
         at = np.ravel(load_N)[i], np.ravel(np.broadcast_to(pressure_Pa, np.shape(load_N)))[i]
         raise ValueError(f"load_N too high for pressure_Pa: the contact would exceed {A_MAX_OVER_R0} times the outer "
                          f"radius (load_N={at[0]:g}, pressure_Pa={at[1]:g}); lower the load or raise the pressure")
+
+
+def check_contact_resolved(load_N, pressure_Pa, a_m, a_min_m, load_grid) -> None:
+    """The one-line error, naming the first such trace's load and pressure, where a solved contact
+    half-length ``a_m`` is shorter than ``a_min_m`` (MIN_CONTACT_STEPS load-grid steps: below them the
+    load on the grid no longer integrates to F_z)."""
+    short = np.broadcast_to(np.asarray(a_m) < a_min_m, np.shape(load_N))
+    if np.any(short):
+        i = np.flatnonzero(short)[0]
+        at = np.ravel(load_N)[i], np.ravel(np.broadcast_to(pressure_Pa, np.shape(load_N)))[i]
+        raise ValueError(f"load_N too low for the prescribed contact: at load_N={at[0]:g}, pressure_Pa={at[1]:g} its "
+                         f"half-length {np.ravel(np.broadcast_to(a_m, np.shape(load_N)))[i]:.3g} m is below "
+                         f"{MIN_CONTACT_STEPS} load-grid steps ({np.min(a_min_m):.3g} m at load_grid={load_grid}); "
+                         f"raise the load or load_grid")

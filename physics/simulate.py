@@ -24,7 +24,7 @@ import numpy as np
 
 from .block import WINDOW_GROWTH, contact_window, solve_block
 from .contact import unitire_shape
-from .footprint import A_MAX_OVER_R0, solve_contact_half_length
+from .footprint import A_MAX_OVER_R0, MIN_CONTACT_STEPS, solve_contact_half_length
 from .parameters import PER_TRACE_FIELDS, TireParameters, check_parameter_values, real_array
 from .ring import _fourier_basis
 from .threads import blas_on_one_thread, block_threads, solve_side_by_side
@@ -276,10 +276,6 @@ def simulate_batch_at_force(params: TireParameters, load_N, pressure_Pa, speed_m
     B, c, p = _prepare(params, load_N, pressure_Pa, speed_mps, 0.0, wear_m, n_angles, per_trace, Fx_N=Fx_N)
     _check_load_grid(load_grid, c, p)
     return _simulate_columns(params.n_modes, B, c, p, n_angles, load_grid, threads)
-
-
-#: A prescribed contact spans at least this many load-grid steps (its load integrates to within 1 %).
-MIN_CONTACT_STEPS = 8
 
 
 def _check_load_grid(load_grid, c, p):

@@ -99,3 +99,29 @@ def test_constant_footprint_keeps_the_papers_factors_and_validation_follows_the_
     with pytest.raises(ValueError, match="unitire_skew"):
         TireParameters(unitire_skew=0.21)  # |B| > 1 at n = 1, which the law reaches
     TireParameters(footprint="constant", unitire_skew=0.21)
+
+
+def test_a_soft_tyres_contact_length_converges_where_the_plain_fixed_point_oscillates():
+    """At a very low pressure the load-dependent shape makes the contact-length map oscillate (slope
+    near -1; 8 kN at 3 kPa never settled in 2,000 plain steps): the half steps that follow find its
+    fixed point, which is the same contact a full step from it keeps."""
+    from physics.footprint import _FIXED_POINT_TOL_M
+
+    pressures = np.array([3e3, 1e4, 3e4, 1e5])
+    r = simulate_batch(P, 8000.0, pressures, 10.0, 0.0, 0.003)
+    a = r.contact_half_length_m
+    assert np.all(np.isfinite(r.strain)) and np.all((0.05 < a) & (a < 0.1))
+    again = simulate_batch(P, 8000.0, pressures, 10.0, 0.0, 0.003, contact_half_length_m=a)
+    assert_allclose(again.deflection_m, r.deflection_m, rtol=0, atol=1e-12)
+    assert _FIXED_POINT_TOL_M <= 1e-12
+
+
+def test_a_contact_too_short_for_the_load_grid_is_refused_by_load():
+    """Below 8 load-grid steps the prescribed load no longer integrates to F_z (10 N: 3.7 mm against
+    7.4 mm at 2048 points): refused, naming the load; a finer grid resolves it."""
+    with pytest.raises(ValueError, match=r"load_N too low for the prescribed contact: at load_N=10,"):
+        simulate_batch(P, [10.0, 3800.0], 2.1e5, 10.0, 0.0, 0.003)
+    with pytest.raises(ValueError, match=r"load_N too low .* load_N=10,"):
+        simulate_batch(TireParameters(footprint="constant", contact="prescribed"), 10.0, 2.1e5, 10.0, 0.0, 0.003)
+    fine = simulate_batch(P, [10.0, 3800.0], 2.1e5, 10.0, 0.0, 0.003, load_grid=8192)
+    assert 8 * 2 * np.pi / 8192 * P.R < fine.contact_half_length_m[0] < 0.005
