@@ -20,7 +20,8 @@ from ..io import package_version, read_json, write_json
 from ..targets import INPUT_NAMES, STD_NAMES, TARGETS, UNITS
 
 __all__ = ["CARD_FORMAT", "ONNX_OPSET", "card_path", "angle_grid", "file_entry", "output_names", "cnn_card",
-           "feature_card", "write_card", "read_card", "design_ranges", "training_summary", "heldout_scalars"]
+           "feature_card", "write_card", "read_card", "drive_training_ranges", "design_ranges", "training_summary",
+           "heldout_scalars"]
 
 CARD_FORMAT = "treadwear-model-card/1"
 ONNX_OPSET = 18
@@ -135,6 +136,24 @@ def read_card(model_path) -> dict | None:
     if not isinstance(card, dict):
         raise PredictInputError(f"model card {str(p)!r} is not a JSON object; restore it from the export")
     return card
+
+
+def drive_training_ranges(model_path, card: dict) -> dict | None:
+    """The per-trace training ranges of a drive model (those of the CNN inside its graph): its card's
+    ``training_ranges``, else those of the CNN card next to it whose ``source.checkpoint`` is the drive
+    card's ``source.cnn`` (an export before drive cards held them); None when neither has them."""
+    if card.get("training_ranges"):
+        return card["training_ranges"]
+    cnn = (card.get("source") or {}).get("cnn")
+    for p in sorted(Path(model_path).parent.glob("*.card.json")) if cnn else ():
+        try:
+            other = read_json(p)
+        except (OSError, ValueError):  # another model's broken card is not this model's problem
+            continue
+        if isinstance(other, dict) and (other.get("source") or {}).get("checkpoint") == cnn \
+                and other.get("training_ranges"):
+            return other["training_ranges"]
+    return None
 
 
 def design_ranges(manifest: dict) -> dict:

@@ -24,7 +24,7 @@ from ..models.artifacts import load_cnn, load_mean_pool, load_strata_pool
 from ..models.drive import DriveFusion
 from ..models.drive_graph import DriveGraph
 from ..targets import INPUT_NAMES, UNITS
-from .card import CARD_FORMAT, ONNX_OPSET, angle_grid, file_entry, write_card
+from .card import CARD_FORMAT, ONNX_OPSET, angle_grid, drive_training_ranges, file_entry, write_card
 from .export import export_drive_onnx
 
 __all__ = ["export_drive"]
@@ -82,6 +82,8 @@ def export_drive(drive_dir, out_dir, *, seed: int = 0, n_sample: int = 4, tolera
                          "meaning": f"1: {estimator} answered; 0: the drive lay outside its fitted envelope and "
                                     "the fusion answered"}],
             "estimator": estimator, "fallback": "fusion", "new_depth_mm": float(meta["new_depth_mm"]),
+            # the drive graph's CNN's per-trace ranges (its card, exported first), checked per trace at predict
+            "training_ranges": drive_training_ranges(out_dir / "drive.onnx", {"source": meta}),
             "fusion": fusion.as_dict(), **({estimator: pooling.as_dict()} if estimator != "fusion" else {}),
             "drives_metrics": report.get("drives"),
             "validity_range": {c: [float(fit_lab[c].min()), float(fit_lab[c].max())] for c in tyre_cols},

@@ -26,16 +26,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..signal.recording import INVERTED_RATIO, pulse_levels
+from ..signal.settings import FrontEndSettings
 from ..targets import KNOWN_INPUTS, MAX_ABS_STRAIN, PHYSICAL_LIMITS, TARGETS
 from .sources import INPUT_SUFFIXES, PredictInputError, _bad, open_inputs, strain_columns
 
 __all__ = ["PredictInputError", "OutOfRangeWarning", "InputChecker", "read_inputs", "validate_inputs",
-           "resample_traces", "range_flags", "range_stats", "range_messages", "strain_columns",
-           "INPUT_SUFFIXES", "MAX_ABS_STRAIN", "DEFAULT_MIN_ANGLES"]
+           "resample_traces", "resample_message", "range_flags", "range_stats", "range_messages", "depth_flags",
+           "strain_columns", "INPUT_SUFFIXES", "MAX_ABS_STRAIN", "DEFAULT_MIN_ANGLES"]
 
 #: Fewest angles per revolution that are resampled to the model's grid.
 DEFAULT_MIN_ANGLES = 256
-_UNITS = {"pressure_kPa": "kPa", "speed_kmh": "km/h", "strain_peak_abs": "[-]"}
+_UNITS = {"pressure_kPa": "kPa", "speed_kmh": "km/h", "strain_peak_abs": "[-]", "tread_depth_mm": "mm"}
+#: A trace whose contact pulse points down by at least this much [-] is refused (as a recording's is).
+_MIN_PULSE = FrontEndSettings.min_level_ue * 1e-6
 #: Other units a value may have been given in: (name, factor to the expected unit, typical range).
 _GUESSES = {"pressure_kPa": ([("Pa", 1e-3), ("hPa (mbar)", 0.1), ("bar", 100.0), ("MPa", 1000.0)], (100, 500)),
             "speed_kmh": ([("m/h", 1e-3), ("m/min", 0.06), ("wheel rpm", 0.117)], (5, 250))}
@@ -84,6 +88,7 @@ class InputChecker:
         self.lo: dict[str, float] = {}
         self.hi: dict[str, float] = {}
         self.n_angles = None
+        self.inverted: list = [0, [], 0.0, 0.0]  # count, first rows, dip and peak of the first [-]
 
     def add(self, data: dict) -> dict:
         if "strain" not in data:
@@ -112,6 +117,11 @@ class InputChecker:
                 _bad("phi_rad has non-finite values; all angles must be finite [rad]")
             if not np.all(np.diff(phi) > 0) or phi[-1] - phi[0] >= 2 * np.pi:
                 _bad("phi_rad must be strictly increasing and span less than one revolution (2 pi rad)")
+            gap, step = 2 * np.pi - (phi[-1] - phi[0]), float(np.diff(phi).max(initial=0.0))
+            if len(phi) > 1 and gap > 2 * step + 1e-9:  # a uniform revolution leaves one step to wrap
+                _bad(f"phi_rad must cover one revolution (a trace is one turn of the tyre): it spans "
+                     f"{phi[-1] - phi[0]:.4g} of 2 pi rad, leaving a gap of {gap:.4g} rad > 2 x its largest step "
+                     f"{step:.3g} rad")
             out["phi_rad"] = phi
         for key in TARGETS:  # optional truth (e.g. heldout_sample.npz): copied into the output
             if key in data and np.shape(data[key]) == (n,) and np.asarray(data[key]).dtype.kind in "fiu":
@@ -129,6 +139,13 @@ class InputChecker:
                 v = np.abs(finite) if key == "strain" else finite
                 self.lo[key] = min(self.lo.get(key, np.inf), float(v.min()))
                 self.hi[key] = max(self.hi.get(key, -np.inf), float(v.max()))
+        up, down = pulse_levels(strain, axis=1)
+        inv = np.flatnonzero((down > INVERTED_RATIO * up) & (down >= _MIN_PULSE))
+        if inv.size:
+            if not self.inverted[0]:
+                self.inverted[2:] = float(down[inv[0]]), float(up[inv[0]])
+            self.inverted[0] += inv.size
+            self.inverted[1] = (self.inverted[1] + (inv[:10] + self.n).tolist())[:10]
         self.n += n
         return out
 
@@ -155,6 +172,11 @@ class InputChecker:
         if peak > MAX_ABS_STRAIN:
             _bad(f"strain must be dimensionless with |strain| <= {MAX_ABS_STRAIN} (liner strain is ~1e-3), "
                  f"got max |strain| {peak:g}: {_strain_hint(peak)}")
+        count, rows, down, up = self.inverted
+        if count:
+            _bad(f"strain: the contact pulses of {count} trace(s) {rows}{' ...' if count > len(rows) else ''} point "
+                 f"down (trace {rows[0]}: {-down:.3g} against {up:.3g} above the baseline): the gauge's sign is "
+                 "inverted (tension is positive); multiply strain by -1")
         return self.n
 
 
@@ -205,6 +227,28 @@ def resample_traces(strain, n_angles: int, phi_rad=None, min_angles: int = DEFAU
     return fp[:, hi - 1] * (1 - w) + fp[:, hi] * w
 
 
+def resample_message(n_in: int, n_angles: int, phi_given: bool) -> str:
+    """The warning that traces were resampled: a table missing its last strain column looks like a coarser grid."""
+    how = "periodic linear interpolation on phi_rad" if phi_given else "FFT, the input taken as uniform from -pi"
+    return (f"strain: traces resampled from {n_in} to {n_angles} samples per revolution ({how}); check that "
+            f"{n_in} is the input's grid (a dropped last column strain_{n_in} would read as a coarser grid)")
+
+
+def depth_flags(depth_mm, ranges: dict, flags, stats: dict) -> np.ndarray:
+    """Add ``tread_depth_mm`` to the flags of predictions outside the physical range 0 .. the new depth
+    (the card's largest training depth plus its smallest wear): the trace is unlike any training one."""
+    if "tread_depth_mm" not in ranges:
+        return flags
+    new = float(ranges["tread_depth_mm"][1]) + float((ranges.get("wear_mm") or [0.0])[0])
+    v = np.asarray(depth_mm, float)
+    out = (v < 0) | (v > new)
+    s = stats.setdefault("tread_depth_mm", {"n_out": 0, "min": np.inf, "max": -np.inf, "range": [0.0, new]})
+    s["n_out"] += int(out.sum())
+    s["min"], s["max"] = min(s["min"], float(v.min())), max(s["max"], float(v.max()))
+    return np.array([f"{f};tread_depth_mm" if o and f else "tread_depth_mm" if o else f for f, o in zip(flags, out)],
+                    dtype=object)
+
+
 def range_stats(inputs: dict, ranges: dict, stats: dict | None = None) -> tuple[np.ndarray, dict]:
     """Per-trace names of inputs outside ``ranges`` (the card's), and running counts / extremes.
 
@@ -234,9 +278,14 @@ def range_stats(inputs: dict, ranges: dict, stats: dict | None = None) -> tuple[
 def range_messages(stats: dict, ranges: dict) -> list[str]:
     """One message per input with traces outside its training range (:func:`range_stats`)."""
     messages = []
-    for key in ("pressure_kPa", "speed_kmh", "strain_peak_abs"):
+    for key in ("pressure_kPa", "speed_kmh", "strain_peak_abs", "tread_depth_mm"):
         s = stats.get(key)
         if not s or not s["n_out"]:
+            continue
+        if key == "tread_depth_mm":  # an output: the physical range, not a training one
+            messages.append(f"tread_depth_mm: {s['n_out']} of {stats['n']} prediction(s) outside the physical range "
+                            f"[0, {s['range'][1]:.6g}] mm (got {s['min']:.6g} .. {s['max']:.6g}); their traces are "
+                            "unlike any training trace: do not use these depths")
             continue
         lo, hi = (float(x) for x in ranges[key])
         messages.append(f"{key}: {s['n_out']} of {stats['n']} trace(s) outside the training range "

@@ -41,7 +41,7 @@ def _model_angles(path) -> int:
 def predict_recordings(model_path, input_path, settings: FrontEndSettings | None = None, min_angles: int = 256,
                        allow_missing_card: bool = False, warn=print) -> pd.DataFrame:
     """Segment every recording of ``input_path`` and predict (module doc); ``warn`` gets warning lines."""
-    from .drive_runtime import is_drive_model, predict_drives
+    from .drive_runtime import is_drive_model, predict_drives, range_warning
 
     drive = is_drive_model(model_path)
     if drive:
@@ -52,7 +52,7 @@ def predict_recordings(model_path, input_path, settings: FrontEndSettings | None
         model = load_model(model_path, allow_missing_card=allow_missing_card)
         k = model.n_angles
     recordings = open_recordings(input_path)
-    frames, failures = [], []
+    frames, failures, stats = [], [], []
     for rec in recordings:
         try:
             seg = segment(rec, k, settings)
@@ -69,7 +69,8 @@ def predict_recordings(model_path, input_path, settings: FrontEndSettings | None
                                   "pressure_kPa": np.full(len(used), rec.pressure_kPa),
                                   "speed_kmh": used["speed_kmh"].to_numpy()}, source=rec.source)
         if drive:
-            frame = predict_drives(model_path, inputs, np.full(len(used), rec.drive_id), min_angles)
+            frame = predict_drives(model_path, inputs, np.full(len(used), rec.drive_id), min_angles, warn=None)
+            stats.append(frame.attrs["range_stats"])
             frame["n_revolutions_found"] = seg.report["n_revolutions_found"]
             frame["n_revolutions_used"] = seg.report["n_revolutions_used"]
         else:
@@ -79,7 +80,24 @@ def predict_recordings(model_path, input_path, settings: FrontEndSettings | None
         frames.append(frame)
     if len(failures) == len(recordings):
         raise RecordingError(f"input={str(input_path)!r}: no recording has a usable revolution ({failures[0]})")
-    return pd.concat(frames, ignore_index=True)
+    out = pd.concat(frames, ignore_index=True)
+    if drive and stats:  # one warning line for all drives outside the training ranges
+        message = range_warning(out.dropna(subset=["out_of_training_range"]).reset_index(drop=True), _sum(stats))
+        if message:
+            warn(message)
+    return out
+
+
+def _sum(stats: list) -> dict:
+    """The range counts of several :func:`learn.deploy.inputs.range_stats` (one per recording) as one."""
+    total = {"n": sum(s["n"] for s in stats), "ranges": stats[0]["ranges"]}
+    for s in stats:
+        for key, v in s.items():
+            if isinstance(v, dict) and "n_out" in v:
+                t = total.setdefault(key, {"n_out": 0, "min": np.inf, "max": -np.inf})
+                t["n_out"] += v["n_out"]
+                t["min"], t["max"] = min(t["min"], v["min"]), max(t["max"], v["max"])
+    return total
 
 
 def _per_revolution(model, rec, seg, inputs, min_angles) -> pd.DataFrame:

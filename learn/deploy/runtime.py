@@ -30,8 +30,10 @@ from .inputs import (
     InputChecker,
     OutOfRangeWarning,
     PredictInputError,
+    depth_flags,
     range_messages,
     range_stats,
+    resample_message,
     resample_traces,
 )
 
@@ -144,9 +146,12 @@ def _load_skops(path: Path, card):
     phi = g["start_rad"] + g["step_rad"] * np.arange(k)
     smooth = int(meta["smooth_samples"])
     outs = tuple(TARGETS) + tuple(STD_NAMES)
+    # a model fitted on a named frame gets one (else scikit-learn warns on every call), an unnamed one an array
+    names = getattr(est, "feature_names_in_", None)
 
     def run(strain, p, v):
         X = np.column_stack([strain_features(strain.astype(float), phi, smooth), p, v])
+        X = pd.DataFrame(X, columns=list(names)) if names is not None and len(names) == X.shape[1] else X
         mean, std = predict_with_std(est, X)
         res = {n: mean[:, i] for i, n in enumerate(TARGETS)}
         for i, n in enumerate(STD_NAMES):
@@ -165,12 +170,15 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
     """
     strain = resample_traces(inputs["strain"], model.n_angles, inputs.get("phi_rad"), min_angles)
     flags, stats = range_stats({**inputs, "strain": strain}, model.training_ranges, stats)
+    pred = model.predict(strain, inputs["pressure_kPa"], inputs["speed_kmh"])
+    flags = depth_flags(pred["tread_depth_mm"], model.training_ranges, flags, stats)
     if model.card is None:
         flags = np.full(len(strain), NO_CARD_FLAG, dtype=object)
+    if strain is not inputs["strain"]:
+        stats["resampled_from"] = inputs["strain"].shape[1]
     if warn:
-        for m in range_messages(stats, model.training_ranges):
+        for m in _messages(model, inputs, stats):
             warnings.warn(m, OutOfRangeWarning, stacklevel=2)
-    pred = model.predict(strain, inputs["pressure_kPa"], inputs["speed_kmh"])
     frame = pd.DataFrame({"trace": first + np.arange(len(strain))})
     for name in model.output_names:
         values = np.asarray(pred[name], np.float64)
@@ -184,6 +192,14 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
             frame[f"true_{key}"] = inputs[f"true_{key}"]
     frame["out_of_training_range"] = flags
     return frame
+
+
+def _messages(model: LoadedModel, inputs: dict, stats: dict) -> list[str]:
+    """The warnings of a prediction: the range messages, and a resampling (:func:`resample_message`)."""
+    out = range_messages(stats, model.training_ranges)
+    if "resampled_from" in stats:
+        out.append(resample_message(stats["resampled_from"], model.n_angles, inputs.get("phi_rad") is not None))
+    return out
 
 
 def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 1024,
@@ -204,7 +220,7 @@ def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 
     for _, batch in source.batches(batch_size):
         checker.add(batch)
     n = checker.finish()
-    stats, head, columns = {"n": 0}, None, None
+    stats, head, columns, inputs = {"n": 0}, None, None, {}
     with atomic_write(output_path) as tmp, open(tmp, "w", newline="") as f:
         for first, batch in source.batches(batch_size):
             inputs = InputChecker(source.source).add(batch)
@@ -215,4 +231,4 @@ def predict_file(model: LoadedModel, input_path, output_path, batch_size: int = 
             head = frame.head(10) if head is None else head
             if on_batch is not None:
                 on_batch(frame)
-    return {"n_traces": n, "warnings": range_messages(stats, model.training_ranges), "first_rows": head}
+    return {"n_traces": n, "warnings": _messages(model, inputs, stats), "first_rows": head}

@@ -26,6 +26,9 @@ from ..targets import KNOWN_INPUTS, TARGETS
 __all__ = ["PredictInputError", "InputSource", "open_inputs", "read_columns", "strain_columns", "INPUT_SUFFIXES"]
 
 INPUT_SUFFIXES = (".npz", ".csv", ".parquet")
+#: Table columns read as text, never as numbers (:func:`read_columns`).
+ID_COLUMNS = ("drive_id", "tyre_id")
+_NA = ["", "nan", "NaN", "NA", "N/A", "null", "NULL"]  # a missing number in a table (installed_depth_mm: new)
 
 _PER_TRACE = ("strain", *KNOWN_INPUTS, *TARGETS)  # arrays read batch by batch
 _NPY_MAGIC = b"\x93NUMPY"
@@ -221,6 +224,7 @@ class _Table(InputSource):
         except Exception as exc:  # pandas / pyarrow raise many types for a bad file
             _bad(f"{self.source} is not a readable {path.suffix} table ({type(exc).__name__}: "
                  f"{str(exc).splitlines()[0] if str(exc) else ''})")
+        self.header = columns
         self.strain = strain_columns(columns, self.source)
         self.scalars = [k for k in (*KNOWN_INPUTS, *TARGETS) if k in columns]
         self.columns = [*self.scalars, *self.strain]
@@ -266,8 +270,18 @@ def read_columns(path, expected: dict) -> dict:
     if isinstance(source, _Npz):
         arrays = {k: source.array(k, v) for k, v in expected.items()}
         return {k: v for k, v in arrays.items() if v is not None}
-    frame = pd.read_csv(source.path) if source.csv else pd.read_parquet(source.path)
-    return {k: frame[k].to_numpy() for k in expected if k in frame.columns}
+    present = [k for k in expected if k in source.header]
+    if not present:
+        return {}
+    if not source.csv:  # Parquet keeps each column's type as written
+        frame = pd.read_parquet(source.path, columns=present)
+        return {k: frame[k].to_numpy() for k in present}
+    # ids as the text written ('007' is not drive 7, 'NA' not a missing value, no DtypeWarning); the
+    # numbers (odometer, installed depth) with pandas' usual NaN spellings
+    ids = [k for k in present if k in ID_COLUMNS]
+    frame = pd.read_csv(source.path, usecols=present, dtype={k: str for k in ids}, low_memory=False,
+                        keep_default_na=False, na_values={k: _NA for k in present if k not in ids})
+    return {k: frame[k].to_numpy() for k in present}
 
 
 def open_inputs(path) -> InputSource:

@@ -53,6 +53,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import UserError
+from ..io import write_json
 from . import tracker_model as tm
 from .tracker_model import N_STATE, RATE, B, D, M, U
 
@@ -201,11 +202,12 @@ class TyreState:
     installation: bool = True
     first_odometer_km: float = 0.0
     history: list = field(default_factory=list)  # (odometer_km, mean, cov) of each drive, for smoothing
+    last_drive_id: str | None = None  # the drive of odometer_km: a resumed run refuses it a second time
 
     def to_dict(self) -> dict:
         return {"tyre_id": self.tyre_id, "odometer_km": self.odometer_km, "mean": self.mean.tolist(),
                 "cov": self.cov.tolist(), "n_drives": self.n_drives, "installation": self.installation,
-                "first_odometer_km": self.first_odometer_km,
+                "first_odometer_km": self.first_odometer_km, "last_drive_id": self.last_drive_id,
                 "history": [[x, m.tolist(), c.tolist()] for x, m, c in self.history]}
 
     @classmethod
@@ -213,7 +215,8 @@ class TyreState:
         return cls(str(d["tyre_id"]), float(d["odometer_km"]), np.asarray(d["mean"], float),
                    np.asarray(d["cov"], float), int(d["n_drives"]), bool(d["installation"]),
                    float(d.get("first_odometer_km", 0.0)),
-                   [(float(x), np.asarray(m, float), np.asarray(c, float)) for x, m, c in d.get("history", [])])
+                   [(float(x), np.asarray(m, float), np.asarray(c, float)) for x, m, c in d.get("history", [])],
+                   d.get("last_drive_id"))
 
 
 class TyreTracker:
@@ -357,8 +360,6 @@ class TyreTracker:
 
     def save(self, path, **extra) -> Path:
         """Write the tracker's settings (``tracker.json``) with ``extra`` entries (its source, metrics)."""
-        from ..io import write_json
-
         return write_json(Path(path), {**extra, "format": TRACKER_FORMAT, "kind": "tyre_tracker",
                                        **self.config.as_dict()})
 
@@ -380,8 +381,6 @@ class TyreTracker:
     @staticmethod
     def save_states(states: dict, path) -> Path:
         """Write tyre states (``{tyre_id: TyreState}``) as JSON, to resume later."""
-        from ..io import write_json
-
         return write_json(Path(path), {"format": TRACKER_FORMAT, "kind": "tyre_states",
                                        "tyres": [s.to_dict() for s in states.values()]})
 

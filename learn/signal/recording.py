@@ -29,7 +29,8 @@ from ..targets import MAX_ABS_STRAIN, PHYSICAL_LIMITS
 from .segment import REASONS, FrontEnd, Segmented
 from .settings import FrontEndSettings
 
-__all__ = ["RecordingError", "Recording", "is_recording", "open_recordings", "segment", "MIN_RATE_HZ"]
+__all__ = ["RecordingError", "Recording", "is_recording", "open_recordings", "segment", "MIN_RATE_HZ", "pulse_levels",
+           "INVERTED_RATIO"]
 
 #: Lowest sample rate the front end accepts [Hz].
 MIN_RATE_HZ = 2000.0
@@ -197,6 +198,16 @@ def _check(rec: Recording) -> None:
                              "[-], e.g. 0.005 for 5000 microstrain; leave it out when unknown)")
 
 
+#: Pulses point down (the gauge's sign inverted) when the dip below the baseline exceeds this times the peak.
+INVERTED_RATIO = 1.5
+
+
+def pulse_levels(x, axis=None):
+    """(peak above, dip below) the baseline (median) [-], robust to spikes (99.9 / 0.1 percentiles)."""
+    base = np.median(x, axis=axis)
+    return np.percentile(x, 99.9, axis=axis) - base, base - np.percentile(x, 0.1, axis=axis)
+
+
 def _check_chunk(rec: Recording, x: np.ndarray, settings: FrontEndSettings) -> bool:
     """Refuse a unit slip or inverted pulses in a chunk; True once a chunk showed real pulses."""
     good = x[np.isfinite(x)]
@@ -208,11 +219,10 @@ def _check_chunk(rec: Recording, x: np.ndarray, settings: FrontEndSettings) -> b
             "microstrain (divide by 1e6)"
         raise RecordingError(f"{rec.source}: signal must be strain [-] with |signal| <= {MAX_ABS_STRAIN:g}, got "
                              f"max |signal| {peak:g}: looks like {hint}")
-    base = float(np.median(good))
-    up, down = float(np.percentile(good, 99.9)) - base, base - float(np.percentile(good, 0.1))
+    up, down = (float(v) for v in pulse_levels(good))
     if max(up, down) < settings.min_level_ue * 1e-6:
         return False
-    if down > 1.5 * up:
+    if down > INVERTED_RATIO * up:
         raise RecordingError(f"{rec.source}: the contact pulses are negative ({-down:.3g} against {up:.3g} above the "
                              "baseline): the gauge's sign is inverted (tension is positive); multiply the signal by -1")
     return True

@@ -365,4 +365,4 @@ def test_missing_ids_are_refused_by_name(life, sample, app, capsys, tmp_path, ke
         code, _, err = _predict(app, capsys, model=life / "drive.onnx", input=inp, output=tmp_path / "p.csv",
                                 **tracked)
         _one_error(code, err, f"{key} has ")
-        assert f"non-finite value(s) (NaN, inf) in trace(s) [{bad}" in err and not (tmp_path / "p.csv").exists()
+        assert f"non-finite value(s) (NaN, inf, empty) in trace(s) [{bad}" in err and not (tmp_path / "p.csv").exists()
