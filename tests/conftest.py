@@ -10,6 +10,10 @@ import os
 # (measured on the feature-model tests). Subprocesses of the tests inherit it.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# A subprocess running scripts/<name>.py has scripts/ first on sys.path, so it imports the installed
+# `learn` (an editable install may point at another checkout): put this checkout first, for all of them.
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+os.environ["PYTHONPATH"] = os.pathsep.join([_ROOT, *filter(None, [os.environ.get("PYTHONPATH")])])
 
 import pytest  # noqa: E402
 
