@@ -234,14 +234,21 @@ def resample_message(n_in: int, n_angles: int, phi_given: bool) -> str:
             f"{n_in} is the input's grid (a dropped last column strain_{n_in} would read as a coarser grid)")
 
 
-def depth_flags(depth_mm, ranges: dict, flags, stats: dict) -> np.ndarray:
+#: A depth beyond 0 .. the new depth by more than this [mm] (or 3 of its own standard deviations) is
+#: flagged: closer to the range it is the estimator's ordinary error on a new or a bald tyre.
+DEPTH_MARGIN_MM = 1.0
+
+
+def depth_flags(depth_mm, ranges: dict, flags, stats: dict, std_mm=None) -> np.ndarray:
     """Add ``tread_depth_mm`` to the flags of predictions outside the physical range 0 .. the new depth
-    (the card's largest training depth plus its smallest wear): the trace is unlike any training one."""
+    (the card's largest training depth plus its smallest wear) by more than max(DEPTH_MARGIN_MM, 3 std):
+    the trace is unlike any training one (an inverted or foreign signal), not just a noisy estimate."""
     if "tread_depth_mm" not in ranges:
         return flags
     new = float(ranges["tread_depth_mm"][1]) + float((ranges.get("wear_mm") or [0.0])[0])
     v = np.asarray(depth_mm, float)
-    out = (v < 0) | (v > new)
+    margin = DEPTH_MARGIN_MM if std_mm is None else np.maximum(DEPTH_MARGIN_MM, 3 * np.asarray(std_mm, float))
+    out = (v < -margin) | (v > new + margin)
     s = stats.setdefault("tread_depth_mm", {"n_out": 0, "min": np.inf, "max": -np.inf, "range": [0.0, new]})
     s["n_out"] += int(out.sum())
     s["min"], s["max"] = min(s["min"], float(v.min())), max(s["max"], float(v.max()))
@@ -284,8 +291,9 @@ def range_messages(stats: dict, ranges: dict) -> list[str]:
             continue
         if key == "tread_depth_mm":  # an output: the physical range, not a training one
             messages.append(f"tread_depth_mm: {s['n_out']} of {stats['n']} prediction(s) outside the physical range "
-                            f"[0, {s['range'][1]:.6g}] mm (got {s['min']:.6g} .. {s['max']:.6g}); their traces are "
-                            "unlike any training trace: do not use these depths")
+                            f"[0, {s['range'][1]:.6g}] mm by more than max({DEPTH_MARGIN_MM:g} mm, 3 std) (got "
+                            f"{s['min']:.6g} .. {s['max']:.6g}): their traces are unlike any training trace (a "
+                            "foreign or inverted signal?), so these depths are not estimates")
             continue
         lo, hi = (float(x) for x in ranges[key])
         messages.append(f"{key}: {s['n_out']} of {stats['n']} trace(s) outside the training range "

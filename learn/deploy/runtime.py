@@ -171,7 +171,7 @@ def predict_frame(model: LoadedModel, inputs: dict, min_angles: int = DEFAULT_MI
     strain = resample_traces(inputs["strain"], model.n_angles, inputs.get("phi_rad"), min_angles)
     flags, stats = range_stats({**inputs, "strain": strain}, model.training_ranges, stats)
     pred = model.predict(strain, inputs["pressure_kPa"], inputs["speed_kmh"])
-    flags = depth_flags(pred["tread_depth_mm"], model.training_ranges, flags, stats)
+    flags = depth_flags(pred["tread_depth_mm"], model.training_ranges, flags, stats, pred.get("tread_depth_std_mm"))
     if model.card is None:
         flags = np.full(len(strain), NO_CARD_FLAG, dtype=object)
     if strain is not inputs["strain"]:

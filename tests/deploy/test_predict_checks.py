@@ -93,14 +93,19 @@ def test_drive_model_flags_drives_outside_the_training_ranges(exp, drive, sample
 
 
 def test_depths_outside_the_physical_range_are_flagged():
-    """A CNN's -18.9 mm (a trace unlike any training one) was written unflagged."""
+    """A CNN's -18.9 mm (a trace unlike any training one) was written unflagged; within 1 mm (or 3 of its
+    own standard deviations) of the range a depth is the estimator's ordinary error, not a flag."""
     ranges = {"tread_depth_mm": [5.0, 10.0], "wear_mm": [0.0, 5.0]}
-    model = LoadedModel(None, "onnx", 256, {"training_ranges": ranges}, ("tread_depth_mm", "load_N"),
-                        lambda s, p, v: {"tread_depth_mm": np.array([-18.9, 7.0, 10.5]), "load_N": np.zeros(3)})
-    inputs = {"strain": np.zeros((3, 256)), "pressure_kPa": np.full(3, 230.0), "speed_kmh": np.full(3, 60.0)}
-    with pytest.warns(UserWarning, match=r"tread_depth_mm: 2 of 3 prediction\(s\) outside the physical range"):
-        frame = predict_frame(model, inputs)
-    assert frame["out_of_training_range"].tolist() == ["tread_depth_mm", "", "tread_depth_mm"]
+    depth, std = np.array([-18.9, 7.0, 10.5, 11.5, 11.5, -0.9]), np.array([0.01, 0.3, 0.3, 0.3, 0.6, 0.1])
+    for outputs, flagged in (({"tread_depth_mm": depth}, [1, 0, 0, 1, 1, 0]),
+                             ({"tread_depth_mm": depth, "tread_depth_std_mm": std}, [1, 0, 0, 1, 0, 0])):
+        model = LoadedModel(None, "onnx", 256, {"training_ranges": ranges}, tuple(outputs),
+                            lambda s, p, v, o=outputs: o)
+        inputs = {"strain": np.zeros((6, 256)), "pressure_kPa": np.full(6, 230.0), "speed_kmh": np.full(6, 60.0)}
+        with pytest.warns(UserWarning, match=rf"tread_depth_mm: {sum(flagged)} of 6 prediction\(s\) outside the "
+                                             r"physical range \[0, 10\] mm by more than max\(1 mm, 3 std\)"):
+            frame = predict_frame(model, inputs)
+        assert frame["out_of_training_range"].tolist() == ["tread_depth_mm" if f else "" for f in flagged]
 
 
 @pytest.mark.parametrize("kind", ["trace", "drive"])
