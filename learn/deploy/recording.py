@@ -29,6 +29,9 @@ __all__ = ["predict_recordings", "FOUND_COLUMNS"]
 
 #: Columns added to the drive model's per-drive output.
 FOUND_COLUMNS = ("n_revolutions_found", "n_revolutions_used")
+#: A speed channel reading more than this factor above or below its passages' speed is warned about: a
+#: rolling radius off by 25 % is another tyre size (``rolling_radius_m``), a unit slip is 1.6-3.6x or 0.
+SPEED_CHANNEL_TOLERANCE = 1.25
 
 
 def _model_angles(path) -> int:
@@ -65,6 +68,12 @@ def predict_recordings(model_path, input_path, settings: FrontEndSettings | None
                                         "n_revolutions_used": [0]}))
             continue
         used = seg.revolutions[seg.revolutions["used"]]
+        ratio = seg.report["speed_channel_ratio"]
+        if ratio is not None and not 1 / SPEED_CHANNEL_TOLERANCE <= ratio <= SPEED_CHANNEL_TOLERANCE:
+            warn(f"warning: {rec.source}: its speed_kmh channel reads {ratio:.3g} x the speed of its contact passages "
+                 f"(2 pi x rolling_radius_m = {(settings or FrontEndSettings()).rolling_radius_m:g} m per period; "
+                 "m/s would read 0.278 x, mph 0.621 x): check its unit, or leave the channel out; the estimates "
+                 "use the channel's speed")
         inputs = validate_inputs({"strain": seg.traces.astype(np.float64),
                                   "pressure_kPa": np.full(len(used), rec.pressure_kPa),
                                   "speed_kmh": used["speed_kmh"].to_numpy()}, source=rec.source)

@@ -58,7 +58,8 @@ class Segmented:
     report : dict
         ``n_samples``, ``duration_s``, ``n_revolutions_found``, ``n_revolutions_used``,
         ``dropped`` (count per reason), ``rejected_pulses`` (``narrow``: spike-like, ``long``),
-        ``lost_fraction`` (samples lost) and ``speed_source``.
+        ``lost_fraction`` (samples lost), ``speed_source`` and ``speed_channel_ratio`` (the channel's
+        speed over the passages', median; None without a channel).
     """
 
     traces: np.ndarray
@@ -132,8 +133,19 @@ class FrontEnd:
                   "n_revolutions_found": int(len(table)), "n_revolutions_used": int(table["used"].sum()),
                   "dropped": dropped, "rejected_pulses": dict(self.det.rejected),
                   "lost_fraction": lost / max(self.n, 1),
-                  "speed_source": "channel" if self.speed_buf is not None else "passages"}
+                  "speed_source": "channel" if self.speed_buf is not None else "passages",
+                  "speed_channel_ratio": self._channel_ratio(table)}
         return Segmented(traces, table, report)
+
+    def _channel_ratio(self, table) -> float | None:
+        """Median of the channel's speed over the passages' (2 pi rolling_radius_m / period) on the used
+        revolutions [-]: about 1 for a channel in km/h; None without a channel or a timed revolution."""
+        if self.speed_buf is None:
+            return None
+        used = table[table["used"].astype(bool) & np.isfinite(table["period_s"].astype(float))]
+        passages_kmh = 2 * math.pi * self.s.rolling_radius_m / used["period_s"].astype(float) * 3.6
+        ratio = used["speed_kmh"].astype(float) / passages_kmh
+        return float(np.median(ratio)) if len(ratio) else None
 
     # -- internals ---------------------------------------------------------------------------------------
     def _advance(self, final: bool) -> None:

@@ -80,6 +80,24 @@ def test_an_npz_recording_gives_one_row_and_the_trace_model_one_per_revolution(s
     assert np.allclose(used["speed_kmh"], 50.0)  # the speed channel, not the passages
 
 
+def test_a_speed_channel_in_another_unit_than_the_passages_is_warned_about(streams, drive_onnx, tmp_path, app, capsys):
+    """A channel in m/s (or stuck at 0) was taken as km/h without a word: it is checked against the speed of
+    the contact passages (2 pi rolling_radius_m per period), which a channel in km/h matches."""
+    from learn.signal import open_recordings, segment
+
+    plain = segment(open_recordings(_recording(streams, tmp_path / "plain.npz"))[0], N_ANGLES)
+    revs = plain.revolutions[np.isfinite(plain.revolutions["period_s"].astype(float))]
+    t = np.arange(len(open_streams(streams).drive(1).signal)) / open_streams(streams).drive(1).sample_rate_Hz
+    kmh = np.interp(t, revs["passage_time_s"].astype(float), revs["speed_kmh"].astype(float))
+    for name, channel, warned in (("kmh", kmh, False), ("mps", kmh / 3.6, True), ("stuck", 0 * kmh, True)):
+        rec = _recording(streams, tmp_path / f"{name}.npz", speed_kmh=channel.astype(np.float32))
+        code, _, err = predict_in_process(app, capsys, model=drive_onnx, input=rec, output=tmp_path / f"{name}.csv")
+        assert code == 0, err
+        assert ("its speed_kmh channel reads" in err) == warned, (name, err)
+    assert "reads 0.278 x the speed of its contact passages" in predict_in_process(
+        app, capsys, model=drive_onnx, input=tmp_path / "mps.npz", output=tmp_path / "again.csv")[2]
+
+
 @pytest.mark.parametrize("change, message", [
     ({"sample_rate_Hz": 100.0}, "sample_rate_Hz = 100 Hz must lie in"),
     ({"signal_scale": 1e6}, "looks like microstrain"),
