@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from learn.deploy.runtime import LoadedModel, load_model, predict_frame
+from tests.helpers.drives import assert_one_error, drive_model_dir, drives_file
 from tests.helpers.runs import predict_app, predict_in_process
 
 pytestmark = pytest.mark.xdist_group("export")
@@ -32,37 +33,8 @@ def app():
 @pytest.fixture(scope="module")
 def drive(exp, tmp_path_factory):
     """drive.onnx with a card that holds the CNN's training ranges, and a tracker (new depth 8 mm)."""
-    from learn.deploy.export import export_drive_onnx
-    from learn.models.drive import DriveFusion
-    from learn.models.drive_graph import DriveGraph
-    from learn.models.tracker import TrackerConfig, TyreTracker
-
-    d = tmp_path_factory.mktemp("drive")
-    export_drive_onnx(DriveGraph(exp["net"], DriveFusion()).eval(), d / "drive.onnx")
     ranges = json.loads((exp["out"] / "cnn.card.json").read_text())["training_ranges"]
-    (d / "drive.card.json").write_text(json.dumps({"new_depth_mm": 8.0, "training_ranges": ranges}))
-    TyreTracker(TrackerConfig(new_depth_mm=8.0, tyre_std_mm=0.3)).save(d / "tracker.json")
-    return d
-
-
-def _drives(sample, path, **change):
-    """The sample's 8 traces as 4 drives of 2 tyres, saved to ``path`` (.npz or .csv)."""
-    arrays = {**sample, "drive_id": np.repeat(np.arange(4), 2), "tyre_id": np.repeat(np.arange(2), 4),
-              "odometer_km": np.array([0, 0, 500, 500, 0, 0, 800, 800], float), **change}
-    if path.suffix == ".csv":
-        frame = pd.DataFrame(arrays["strain"], columns=[f"strain_{i}" for i in range(arrays["strain"].shape[1])])
-        for k in ("pressure_kPa", "speed_kmh", "drive_id", "tyre_id", "odometer_km"):
-            frame.insert(0, k, arrays[k])
-        frame.to_csv(path, index=False)
-    else:
-        np.savez(path, **arrays)
-    return path
-
-
-def _one_error(code, err, needle):
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], err
+    return drive_model_dir(exp, tmp_path_factory.mktemp("drive"), training_ranges=ranges)
 
 
 @pytest.mark.parametrize("where", ["drive card", "cnn card next to it"])
@@ -79,7 +51,7 @@ def test_drive_model_flags_drives_outside_the_training_ranges(exp, drive, sample
     strain[:2] = 0.0
     p = sample["pressure_kPa"].copy()
     p[2:4] = 900.0
-    inp = _drives(sample, tmp_path / "in.npz", strain=strain, pressure_kPa=p)
+    inp = drives_file(sample, tmp_path / "in.npz", strain=strain, pressure_kPa=p)
     code, _, err = predict_in_process(app, capsys, model=model, input=inp, output=tmp_path / "p.csv")
     assert code == 0, err
     flags = pd.read_csv(tmp_path / "p.csv", keep_default_na=False)["out_of_training_range"].tolist()
@@ -111,10 +83,10 @@ def test_depths_outside_the_physical_range_are_flagged():
 @pytest.mark.parametrize("kind", ["trace", "drive"])
 def test_inverted_traces_are_refused_like_a_recording(exp, drive, sample, app, capsys, tmp_path, kind):
     """strain = -strain gave depths of -18.9 mm, unflagged; a recording's inverted pulses are refused."""
-    inp = _drives(sample, tmp_path / "in.npz", strain=-sample["strain"])
+    inp = drives_file(sample, tmp_path / "in.npz", strain=-sample["strain"])
     model = exp["out"] / "cnn.onnx" if kind == "trace" else drive / "drive.onnx"
     code, _, err = predict_in_process(app, capsys, model=model, input=inp, output=tmp_path / "p.csv")
-    _one_error(code, err, "strain: the contact pulses of 8 trace(s) [0, 1, 2, 3, 4, 5, 6, 7] point down")
+    assert_one_error(code, err, "strain: the contact pulses of 8 trace(s) [0, 1, 2, 3, 4, 5, 6, 7] point down")
     assert "multiply strain by -1" in err and not (tmp_path / "p.csv").exists()
 
 
@@ -124,7 +96,7 @@ def test_phi_rad_must_cover_one_revolution(exp, sample, app, capsys, tmp_path):
     np.savez(tmp_path / "in.npz", **sample, phi_rad=np.linspace(-np.pi / 18, np.pi / 18, k))
     code, _, err = predict_in_process(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.npz",
                                       output=tmp_path / "p.csv")
-    _one_error(code, err, "phi_rad must cover one revolution")
+    assert_one_error(code, err, "phi_rad must cover one revolution")
     np.savez(tmp_path / "ok.npz", **sample, phi_rad=-np.pi + 2 * np.pi * np.arange(k) / k + 0.01)
     code, _, err = predict_in_process(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "ok.npz",
                                       output=tmp_path / "p.csv")
@@ -134,7 +106,7 @@ def test_phi_rad_must_cover_one_revolution(exp, sample, app, capsys, tmp_path):
 def test_table_ids_are_read_as_the_text_written(drive, sample, app, capsys, tmp_path):
     """'7' and '007' (and '1e3' and '1000') were merged into one drive by pandas' type guessing; 'NA' refused."""
     ids = np.array(["7", "7", "007", "007", "1e3", "1e3", "1000", "NA"], object)
-    inp = _drives(sample, tmp_path / "in.csv", drive_id=ids)
+    inp = drives_file(sample, tmp_path / "in.csv", drive_id=ids)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no pandas DtypeWarning
         code, _, err = predict_in_process(app, capsys, model=drive / "drive.onnx", input=inp,
@@ -149,10 +121,10 @@ def test_table_ids_are_read_as_the_text_written(drive, sample, app, capsys, tmp_
 def test_empty_ids_are_refused_by_name(drive, sample, app, capsys, tmp_path, key, suffix):
     """An empty tyre_id ('') was a tyre of its own, though the docs say a missing id is refused."""
     values = np.array(["a", "a", "b", "b", "c", "", "d", "d"] if key == "drive_id" else ["x"] * 4 + [""] * 4)
-    inp = _drives(sample, tmp_path / f"in{suffix}", **{key: values})
+    inp = drives_file(sample, tmp_path / f"in{suffix}", **{key: values})
     code, _, err = predict_in_process(app, capsys, model=drive / "drive.onnx", tracker=drive / "tracker.json",
                                       input=inp, output=tmp_path / "p.csv")
-    _one_error(code, err, f"{key} has ")
+    assert_one_error(code, err, f"{key} has ")
     assert "(NaN, inf, empty) in trace(s) [" in err and not (tmp_path / "p.csv").exists()
 
 
@@ -196,15 +168,15 @@ def test_a_tracked_drive_fed_again_is_refused(drive, sample, app, capsys, tmp_pa
     """The same drive (id and odometer) resumed from its own state was fused a second time."""
     full, _, _ = _split(sample, np.ones(8, bool))
     code, err, _ = _resume(app, capsys, drive, tmp_path, full, full)
-    _one_error(code, err, "drive 1 of tyre 2 (at 500 km) is already tracked in state_in=")
+    assert_one_error(code, err, "drive 1 of tyre 2 (at 500 km) is already tracked in state_in=")
 
 
 def test_an_installed_depth_above_the_new_depth_is_refused(drive, sample, app, capsys, tmp_path):
     """installed_depth_mm = 50 with a new depth of 8 mm was accepted."""
-    inp = _drives(sample, tmp_path / "in.npz", installed_depth_mm=np.full(8, 50.0))
+    inp = drives_file(sample, tmp_path / "in.npz", installed_depth_mm=np.full(8, 50.0))
     code, _, err = predict_in_process(app, capsys, model=drive / "drive.onnx", tracker=drive / "tracker.json",
                                       input=inp, output=tmp_path / "p.csv")
-    _one_error(code, err, "installed_depth_mm must be a depth in (0, 8] mm")
+    assert_one_error(code, err, "installed_depth_mm must be a depth in (0, 8] mm")
 
 
 def test_feature_models_predict_without_feature_name_warnings(exp, sample, tmp_path):

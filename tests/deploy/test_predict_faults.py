@@ -17,6 +17,7 @@ import pytest
 from learn.deploy.runtime import NO_CARD_FLAG
 from learn.io import temp_target
 from tests.helpers import ROOT
+from tests.helpers.drives import assert_one_error, drive_model_dir, drives_file
 from tests.helpers.fs import break_deflated, mount_namespaces, run_on_tmpfs
 from tests.helpers.runs import predict_app, predict_in_process
 
@@ -50,12 +51,6 @@ def _table(arrays, columns=None):
     return frame
 
 
-def _one_error(code, err, needle):
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], err
-
-
 def test_output_equal_to_the_input_is_refused(exp, sample, app, capsys, tmp_path):
     """Case 1: output=X.csv input=X.csv (or a link to it) never overwrites the input."""
     inp = tmp_path / "traces.csv"
@@ -65,7 +60,7 @@ def test_output_equal_to_the_input_is_refused(exp, sample, app, capsys, tmp_path
     (tmp_path / "soft.csv").symlink_to(inp)
     for out in (inp, tmp_path / "hard.csv", tmp_path / "soft.csv", tmp_path / "." / "traces.csv"):
         code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=inp, output=out)
-        _one_error(code, err, "is the input file")
+        assert_one_error(code, err, "is the input file")
     assert inp.read_bytes() == before
 
 
@@ -86,7 +81,7 @@ def test_strain_columns_must_be_exactly_0_to_k_minus_1(exp, sample, app, capsys,
     frame.to_csv(tmp_path / "in.csv", index=False)
     code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.csv",
                             output=tmp_path / "p.csv")
-    _one_error(code, err, needle)
+    assert_one_error(code, err, needle)
     assert not (tmp_path / "p.csv").exists()
 
 
@@ -102,7 +97,7 @@ def test_physically_impossible_inputs_are_refused_with_the_likely_unit(exp, samp
     _table(arrays).to_csv(tmp_path / "in.csv", index=False)
     code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "in.csv",
                             output=tmp_path / "p.csv")
-    _one_error(code, err, needle)
+    assert_one_error(code, err, needle)
     assert not (tmp_path / "p.csv").exists()
 
 
@@ -112,7 +107,7 @@ def test_a_model_without_its_card_needs_allow_missing_card(exp, sample, app, cap
     np.savez(tmp_path / "in.npz", **sample)
     args = dict(model=tmp_path / "cnn.onnx", input=tmp_path / "in.npz", output=tmp_path / "p.csv")
     code, _, err = _predict(app, capsys, **args)
-    _one_error(code, err, "has no card cnn.card.json next to it")
+    assert_one_error(code, err, "has no card cnn.card.json next to it")
     assert not (tmp_path / "p.csv").exists()
     code, out, err = _predict(app, capsys, **args, allow_missing_card=True)
     assert code == 0 and "has no card" in err and "ranges unchecked" in out, err
@@ -126,16 +121,16 @@ def test_broken_files_give_one_line(exp, sample, app, capsys, tmp_path):
     (tmp_path / "cut.npz").write_bytes((tmp_path / "full.npz").read_bytes()[:3000])
     code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "cut.npz",
                             output=tmp_path / "p.csv")
-    _one_error(code, err, "is not a readable .npz archive (truncated, or not a zip file")
+    assert_one_error(code, err, "is not a readable .npz archive (truncated, or not a zip file")
     shutil.copy(exp["out"] / "cnn.onnx", tmp_path / "cnn.onnx")
     (tmp_path / "cnn.card.json").write_text('{"training_ranges": {"pressure_kPa": [1')
     code, _, err = _predict(app, capsys, model=tmp_path / "cnn.onnx", input=tmp_path / "full.npz",
                             output=tmp_path / "p.csv")
-    _one_error(code, err, f"model card '{tmp_path / 'cnn.card.json'}' is not valid JSON")
+    assert_one_error(code, err, f"model card '{tmp_path / 'cnn.card.json'}' is not valid JSON")
     (tmp_path / "out.csv").mkdir()
     code, _, err = _predict(app, capsys, model=exp["out"] / "cnn.onnx", input=tmp_path / "full.npz",
                             output=tmp_path / "out.csv")
-    _one_error(code, err, "is an existing directory")
+    assert_one_error(code, err, "is an existing directory")
     assert not [p for p in tmp_path.rglob("*") if temp_target(p)]
 
 
@@ -150,7 +145,7 @@ p = subprocess.run([sys.executable, "scripts/predict.py", "model={exp['out'] / '
 print(json.dumps({{"rc": p.returncode, "stderr": p.stderr}}))
 """
     res = run_on_tmpfs(mnt, code, size="64k", read_only=True)
-    _one_error(res["rc"], res["stderr"], f"output='{mnt}/p.csv': directory '{mnt}' is not writable")
+    assert_one_error(res["rc"], res["stderr"], f"output='{mnt}/p.csv': directory '{mnt}' is not writable")
 
 
 def test_misleading_messages_now_name_the_problem(exp, sample, app, capsys, tmp_path):
@@ -158,10 +153,10 @@ def test_misleading_messages_now_name_the_problem(exp, sample, app, capsys, tmp_
     _table(sample).iloc[:0].to_csv(tmp_path / "empty.csv", index=False)
     args = dict(model=exp["out"] / "cnn.onnx", output=tmp_path / "p.csv")
     code, _, err = _predict(app, capsys, input=tmp_path / "empty.csv", **args)
-    _one_error(code, err, f"input='{tmp_path / 'empty.csv'}' has a header but no data rows (0 traces)")
+    assert_one_error(code, err, f"input='{tmp_path / 'empty.csv'}' has a header but no data rows (0 traces)")
     np.savez(tmp_path / "pct.npz", **{**sample, "strain": sample["strain"] * 100})
     code, _, err = _predict(app, capsys, input=tmp_path / "pct.npz", **args)
-    _one_error(code, err, "looks like percent (divide by 100)")
+    assert_one_error(code, err, "looks like percent (divide by 100)")
 
 
 def test_range_warning_uses_the_configured_range(exp, sample, app, capsys, tmp_path):
@@ -238,30 +233,7 @@ def test_predict_memory_does_not_grow_with_the_number_of_traces(exp, tmp_path):
 @pytest.fixture(scope="module")
 def life(exp, tmp_path_factory):
     """A drive model with its card and a tracker in one directory (as scripts/export.py writes them)."""
-    from learn.deploy.export import export_drive_onnx
-    from learn.models.drive import DriveFusion
-    from learn.models.drive_graph import DriveGraph
-    from learn.models.tracker import TrackerConfig, TyreTracker
-
-    d = tmp_path_factory.mktemp("life")
-    export_drive_onnx(DriveGraph(exp["net"], DriveFusion()).eval(), d / "drive.onnx")
-    (d / "drive.card.json").write_text(json.dumps({"new_depth_mm": 8.0}))
-    TyreTracker(TrackerConfig(new_depth_mm=8.0, tyre_std_mm=0.3)).save(d / "tracker.json")
-    return d
-
-
-def _life_input(sample, path, **change):
-    """The sample's 8 traces as 4 drives of 2 tyres (``change``: arrays replaced), saved to ``path``."""
-    arrays = {**sample, "drive_id": np.repeat(np.arange(4), 2), "tyre_id": np.repeat(np.arange(2), 4),
-              "odometer_km": np.array([0, 0, 500, 500, 0, 0, 800, 800], float), **change}
-    if path.suffix == ".csv":
-        frame = _table(sample)
-        for k in ("drive_id", "tyre_id", "odometer_km"):
-            frame.insert(0, k, arrays[k])
-        frame.to_csv(path, index=False)
-    else:
-        np.savez(path, **arrays)
-    return path
+    return drive_model_dir(exp, tmp_path_factory.mktemp("life"))
 
 
 def _track(app, capsys, life, inp, out, **cfg):
@@ -271,7 +243,7 @@ def _track(app, capsys, life, inp, out, **cfg):
 
 def test_state_out_never_overwrites_a_file_the_run_reads(life, sample, app, capsys, tmp_path):
     """state_out= the model's card (or a link to it, the tracker, state_in) was written over silently."""
-    inp, out = _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    inp, out = drives_file(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
     code, _, err = _track(app, capsys, life, inp, out, state_out=tmp_path / "s.json")
     assert code == 0 and (tmp_path / "s.json").is_file(), err
     out.unlink()
@@ -280,29 +252,29 @@ def test_state_out_never_overwrites_a_file_the_run_reads(life, sample, app, caps
     for state_out, what in ((life / "drive.card.json", "model card"), (tmp_path / "card.json", "model card"),
                             (life / "tracker.json", "tracker"), (tmp_path / "s.json", "state_in")):
         code, _, err = _track(app, capsys, life, inp, out, state_in=tmp_path / "s.json", state_out=state_out)
-        _one_error(code, err, f"state_out='{state_out}' is the {what} file")
+        assert_one_error(code, err, f"state_out='{state_out}' is the {what} file")
         assert "never overwritten" in err and not out.exists()
     (tmp_path / "s.csv").write_bytes((tmp_path / "s.json").read_bytes())  # state_in of any name
     code, _, err = _track(app, capsys, life, inp, tmp_path / "s.csv", state_in=tmp_path / "s.csv")
-    _one_error(code, err, "is the state_in file")
+    assert_one_error(code, err, "is the state_in file")
     assert {p: p.read_bytes() for p in life.iterdir()} == before
 
 
 def test_an_unwritable_state_out_is_refused_before_any_work(life, sample, app, capsys, tmp_path):
     """state_out= a directory (or in a missing one) failed after the CSV was written, naming a temp file."""
-    inp, out = _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    inp, out = drives_file(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
     (tmp_path / "dir.json").mkdir()
     for state_out, needle in ((tmp_path / "dir.json", "is an existing directory; give a file path ending in .json"),
                               (tmp_path / "no" / "s.json", "directory"), (tmp_path / "s.txt", "must end in .json")):
         code, _, err = _track(app, capsys, life, inp, out, state_out=state_out)
-        _one_error(code, err, f"state_out='{state_out}'")
+        assert_one_error(code, err, f"state_out='{state_out}'")
         assert needle in err and not out.exists()
     assert not [p for p in tmp_path.rglob("*") if temp_target(p)]
 
 
 @pytest.mark.skipif(not mount_namespaces(), reason="needs unshare -rm for a read-only file system")
 def test_a_read_only_state_out_directory_is_refused_before_any_work(life, sample, tmp_path):
-    mnt, inp, out = tmp_path / "ro", _life_input(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
+    mnt, inp, out = tmp_path / "ro", drives_file(sample, tmp_path / "in.npz"), tmp_path / "p.csv"
     code = f"""
 import json, subprocess, sys
 p = subprocess.run([sys.executable, "scripts/predict.py", "model={life / 'drive.onnx'}",
@@ -311,7 +283,7 @@ p = subprocess.run([sys.executable, "scripts/predict.py", "model={life / 'drive.
 print(json.dumps({{"rc": p.returncode, "stderr": p.stderr}}))
 """
     res = run_on_tmpfs(mnt, code, size="64k", read_only=True)
-    _one_error(res["rc"], res["stderr"], f"state_out='{mnt}/s.json': directory '{mnt}' is not writable")
+    assert_one_error(res["rc"], res["stderr"], f"state_out='{mnt}/s.json': directory '{mnt}' is not writable")
     assert not out.exists()
 
 
@@ -322,9 +294,9 @@ def test_a_truncated_onnx_model_is_one_line(exp, life, sample, app, capsys, tmp_
     (tmp_path / name).write_bytes(src.read_bytes()[:5000])
     shutil.copy(src.with_name(src.name.split(".")[0] + ".card.json"), tmp_path)
     tracked = {"tracker": life / "tracker.json"} if name == "drive.onnx" else {}
-    code, _, err = _predict(app, capsys, model=tmp_path / name, input=_life_input(sample, tmp_path / "in.npz"),
+    code, _, err = _predict(app, capsys, model=tmp_path / name, input=drives_file(sample, tmp_path / "in.npz"),
                             output=tmp_path / "p.csv", **tracked)
-    _one_error(code, err, f"model='{tmp_path / name}' could not be loaded as .onnx")
+    assert_one_error(code, err, f"model='{tmp_path / name}' could not be loaded as .onnx")
 
 
 @pytest.mark.parametrize("key, n, at", [("strain", 8, 0.0), ("strain", 800, 0.7), ("drive_id", 8, 0.0)])
@@ -338,7 +310,7 @@ def test_a_corrupt_deflated_npz_is_one_line(life, sample, app, capsys, tmp_path,
     break_deflated(tmp_path / "in.npz", key, at)
     code, _, err = _predict(app, capsys, model=life / "drive.onnx", input=tmp_path / "in.npz",
                             output=tmp_path / "p.csv", batch_size=64)
-    _one_error(code, err, f"array '{key}' cannot be read")
+    assert_one_error(code, err, f"array '{key}' cannot be read")
     assert "corrupted" in err and not (tmp_path / "p.csv").exists()
 
 
@@ -346,9 +318,10 @@ def test_a_corrupt_deflated_npz_is_one_line(life, sample, app, capsys, tmp_path,
                                         ("tyre_id", "integers, floats or strings"), ("odometer_km", "numbers [km]")])
 def test_object_arrays_are_refused_by_name(life, sample, app, capsys, tmp_path, key, dtype):
     """An object array gave 'Object arrays cannot be loaded when allow_pickle=False' as a traceback."""
-    inp = _life_input(sample, tmp_path / "in.npz", **{key: np.array([f"t{i // 2}" for i in range(8)], object)})
+    inp = drives_file(sample, tmp_path / "in.npz", **{key: np.array([f"t{i // 2}" for i in range(8)], object)})
     code, _, err = _track(app, capsys, life, inp, tmp_path / "p.csv")
-    _one_error(code, err, f"array '{key}' holds Python objects (dtype object, never unpickled); it must be {dtype}")
+    assert_one_error(code, err,
+                     f"array '{key}' holds Python objects (dtype object, never unpickled); it must be {dtype}")
 
 
 @pytest.mark.parametrize("key, values, suffix", [
@@ -358,11 +331,11 @@ def test_object_arrays_are_refused_by_name(life, sample, app, capsys, tmp_path, 
 def test_missing_ids_are_refused_by_name(life, sample, app, capsys, tmp_path, key, values, suffix):
     """A NaN drive_id silently dropped its traces (NaN == NaN is false: a 'drive nan' of 0 traces)."""
     values = np.array(values, object if suffix == ".csv" else float)
-    inp = _life_input(sample, tmp_path / f"in{suffix}", **{key: values})
+    inp = drives_file(sample, tmp_path / f"in{suffix}", **{key: values})
     bad = int(np.flatnonzero(pd.isna(values) | (values == np.inf))[0])
     tracker = {"tracker": life / "tracker.json"}
     for tracked in (tracker, {}) if key == "drive_id" else (tracker,):  # the drive model alone, and tracked
         code, _, err = _predict(app, capsys, model=life / "drive.onnx", input=inp, output=tmp_path / "p.csv",
                                 **tracked)
-        _one_error(code, err, f"{key} has ")
+        assert_one_error(code, err, f"{key} has ")
         assert f"non-finite value(s) (NaN, inf, empty) in trace(s) [{bad}" in err and not (tmp_path / "p.csv").exists()
