@@ -71,7 +71,11 @@ def check_parent() -> None:
         raise ParentGoneError(f"parent process {_PARENT_PID} is gone; not committing")
 
 
-def _describe(procs, unfinished: list[int], out_dir: Path) -> str:
+def _describe(procs, unfinished: list[int], out_dir: Path, manager: threading.Thread | None) -> str:
+    # The pool's manager thread reaps the workers after it fails the futures: a join of ours at the
+    # same time may lose the waitpid race and read no exit status, so wait for that thread first.
+    if manager is not None:
+        manager.join(timeout=30)
     for p in procs:
         p.join(timeout=2)
     codes = [(p.pid, p.exitcode) for p in procs if p.exitcode not in (None, 0)]
@@ -129,7 +133,8 @@ def run_pool(fn, job, pending: list[int], workers: int, on_result, pids: set[int
                     remaining |= submit()
         except BrokenProcessPool:
             unfinished = sorted(i for f, i in futures.items() if not f.done() or f.exception() is not None)
-            raise WorkerDiedError(_describe(procs, unfinished, job.out_dir)) from None
+            manager = getattr(pool, "_executor_manager_thread", None)
+            raise WorkerDiedError(_describe(procs, unfinished, job.out_dir, manager)) from None
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)
             raise

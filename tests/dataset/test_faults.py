@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import resource
 import signal
 import socket
 import subprocess
@@ -132,10 +133,16 @@ def test_enospc_on_a_real_full_file_system_is_one_clean_line(tmp_path):
     _assert_one_clean_disk_error(res, (f"error: disk full in {mnt}/d while writing shard",))
 
 
-def _start(out, tmp_path, *extra):
+def _allow_core_dumps() -> None:
+    """In the child: core dumps as large as the hard limit allows (as where CI has them on)."""
+    resource.setrlimit(resource.RLIMIT_CORE, (resource.getrlimit(resource.RLIMIT_CORE)[1],) * 2)
+
+
+def _start(out, tmp_path, *extra, preexec_fn=None):
+    """The generation script in its own session, its working directory (where a core lands) in tmp_path."""
     return subprocess.Popen([sys.executable, SCRIPT, f"out_dir={out}", *SMALL, "n_traces=2560", *extra,
                              f"hydra.run.dir={tmp_path / 'h'}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, cwd=tmp_path, preexec_fn=preexec_fn)
 
 
 def _wait_for(predicate, proc, seconds=120):
@@ -149,9 +156,11 @@ def _wait_for(predicate, proc, seconds=120):
 @SLOW
 def test_a_worker_killed_by_sigbus_is_reported(tmp_path):
     """Case 3: a worker dying of SIGBUS (what a full disk under a memory map does) gives one line
-    naming the signal, the shards and the directory; the run's temporary files are removed."""
+    naming the signal, the shards and the directory; the run's temporary files are removed. With core
+    dumps on (as on CI) the pool's own thread reaps the dead worker while we read its status: the
+    signal must still be named."""
     out = tmp_path / "d"
-    proc = _start(out, tmp_path, "workers=2")
+    proc = _start(out, tmp_path, "workers=2", preexec_fn=_allow_core_dumps)
     worker_temp = lambda: [t for p in out.glob(".shard-*.strain.npy.*") if (t := temp_target(p)) and t[1] != proc.pid]
     try:
         _wait_for(lambda: out.is_dir() and worker_temp(), proc)
@@ -160,6 +169,8 @@ def test_a_worker_killed_by_sigbus_is_reported(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+        for core in tmp_path.glob("core*"):  # ~100 MB each: not kept among pytest's last runs
+            core.unlink()
     assert proc.returncode == 2, stderr
     (line,) = [s for s in stderr.splitlines() if s.startswith("error:")]
     assert "killed by SIGBUS" in line and "disk full" in line and str(out) in line and "shard(s) [" in line
