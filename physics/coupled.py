@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bases import forces_from_transform, lo_hi_weights, path_synthesis, single_precision, transform
-from .fixedpoint import Rows, solve_stage
+from .fixedpoint import Rows, check_rolling, solve_stage
 from .ring import dynamic_stiffness_of_speed
 from .shear import BristleField
 from .tread import shear_stiffness
@@ -120,6 +120,7 @@ def solve_kinematic(p, c, key, phi, a, q_z, F_vert, l_cur, R0, nm):
         kappa = prob.mu / mu - 1.0
     prob.mu_slip = (1.0 + kappa) * mu
     omega = V * prob.mu_slip  # Omega = V (1 + kappa) / R_e
+    check_rolling(prob, mu, omega, "demanded F_x" if "Fx_target_N" in c else "free rolling")
     D = D_of(omega)
     it_slip = 0
     if np.any(kappa != 0):

@@ -33,7 +33,7 @@ from .conforming import (
     solve_vertical,
 )
 from .coupled import D_REFRESH, MU_TOL, SHEAR_TOL
-from .fixedpoint import Rows, solve_stage
+from .fixedpoint import Rows, check_rolling, solve_stage
 from .ring import dynamic_stiffness_of_speed
 from .tread import radial_stiffness, shear_stiffness
 
@@ -215,6 +215,7 @@ def _coupled(p, c, grid, l_cur, R0v, D_of, D0, start):
         else:
             prob.mu = (1.0 + kappa) * prob.mu  # mu = (1 + kappa) / R_e, fixed while slipping
         omega = V * prob.mu  # Omega = V (1 + kappa) / R_e
+        check_rolling(prob, 1.0 / R_e, omega, "demanded F_x" if "Fx_target_N" in c else "free rolling")
         prob.D = D_of(omega[:, None])
         prob.weights = None
         e, it_slip = solve_stage(maps.slipping, prob, e, "slipping", mu_d)  # at kappa = 0 too (the polish)

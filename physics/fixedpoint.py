@@ -113,6 +113,21 @@ def solve_stage(step, prob, x, what, mu_d):
     return out, it
 
 
+def check_rolling(prob, mu, omega, what) -> None:
+    """Raise RuntimeError for the traces whose fixed point reached no steady rolling: a rolling
+    radius 1 / ``mu`` [m] outside (R0 / 2, 1.5 R0), or ``omega`` [rad/s] past the ring's critical
+    speed (a k_n of Eq. 47 <= 0, ``prob.D_of.admits``). Only a spurious state of a nearly bald,
+    overloaded tread does that (converged traces keep R_e within 0.96-1.0 R0); raising here keeps
+    such a trace a failed solve instead of an error about Omega, which is not an input.
+    """
+    R_e, R0 = 1.0 / np.ravel(mu), np.ravel(prob.R0)
+    bad = ~((R_e > 0.5 * R0) & (R_e < 1.5 * R0)) | ~prob.D_of.admits(np.reshape(omega, (-1, 1)))
+    if bad.any():
+        raise RuntimeError(f"ring-brush fixed point ({what}): {np.count_nonzero(bad)} trace(s) reached no "
+                           "steady rolling (a rolling radius outside (R0/2, 1.5 R0), or the wheel past the "
+                           f"ring's critical speed){_first_point(prob, bad)}")
+
+
 def _first_point(prob, failed) -> str:
     """The operating point of the first trace in ``failed``, for the error message ('' if unknown)."""
     b = int(np.flatnonzero(failed)[0])
@@ -179,8 +194,9 @@ def anderson(step, prob, x, what):
                 damped[damp] += 1
                 stop = stuck & ~damp
                 # still moving, but by less than _ROUNDING_ACCEPT tolerances: the float32 rounding
-                # of the shear products, not a cycle; the last map output is kept
-                floor = stop & (res <= _ROUNDING_ACCEPT)
+                # of the shear products, not a cycle; the last map output is kept if the map's own
+                # checks hold (else a diverged mu = 1 / R_e would pass on a small shear residual)
+                floor = stop & (res <= _ROUNDING_ACCEPT) & row_ok
                 out[rows[stop]] = g[stop]
                 prob.put(rows[floor], r.take(floor), prob.stored)
                 cycled = stop & ~floor  # their state goes back too: the retry starts from it, however

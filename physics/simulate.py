@@ -205,7 +205,8 @@ def simulate_batch(params: TireParameters, load_N, pressure_Pa, speed_mps, slip_
         with the kinematic tread shear R_e is the free-rolling radius, so 0 is free rolling.
     wear_m : array_like
         Tread wear [m], 0 <= wear < params.l. Converges down to about 0.8 mm of tread left; below
-        about 0.3 mm (a bald tread) most traces raise RuntimeError (docs/physics.md, Sec. 6.4).
+        about 0.3 mm (a bald tread) most traces raise RuntimeError, as can an overloaded,
+        under-inflated tyre (7.5-12 kN at 105-160 kPa) with 1-2 mm left (docs/physics.md, Sec. 6.4).
     n_angles : int
         Points per revolution of the output trace (>= 2 n_modes + 2).
     load_grid : int

@@ -513,3 +513,41 @@ def test_a_call_from_an_atexit_hook_runs_its_blocks_without_threads():
             "atexit.register(last)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "solved (2, 128)" in out.stdout, out.stderr[-2000:]
+
+
+def test_a_spurious_rolling_state_of_an_overloaded_worn_tyre_is_a_failed_solve():
+    """1.0 and 1.75 mm of tread left (of 10.76) at 10-12 kN on 110-130 kPa: valid inputs with no steady
+    rolling state found. One free-rolling fixed point settled at R_e = 0.4 mm, the other's mu = 1 / R_e
+    diverged (R_e < 0) while its shear residual sat at the rounding floor, which kept it; either then
+    put Omega = V / R_e past the critical speed, and simulate_batch raised ValueError about
+    omega_rad_s, which is not an input. Now both fail as non-convergences (which stage gives up can
+    change with the machine's rounding on such a path)."""
+    P = TireParameters()
+    for load, pressure, speed, kappa, wear in ((10324.7, 1.277317e5, 46.04, -0.02276, 9.744e-3),
+                                               (11611.0, 1.09773e5, 57.7, 0.038, 9.01e-3)):
+        with pytest.raises(RuntimeError, match=rf"^ring-brush fixed point .*load_N={load:g}"):
+            simulate_batch(P, load, pressure, speed, kappa, wear, n_angles=128)
+
+
+def test_a_rolling_radius_off_the_tyre_or_past_the_critical_speed_is_refused_by_check_rolling():
+    """check_rolling passes R_e = 0.97 R0 below the critical speed, and names the first trace of
+    the others: R_e < 0, R_e = 0.4 mm, R_e = 2 R0 and a wheel at 1.01 times the critical speed."""
+    from types import SimpleNamespace
+
+    from physics.fixedpoint import check_rolling
+    from physics.ring import dynamic_stiffness_of_speed
+
+    P = TireParameters()
+    p = {f: getattr(P, f) for f in ("rho", "b", "h", "E", "R", "k_v", "k_w", "zeta")}
+    R0, V = P.R + 0.5 * P.h + P.l, 20.0
+    omega_crit = np.sqrt((P.k_v + P.k_w) / (2 * P.rho * P.b * P.h))  # n = 1 of Eq. 47
+    n = np.arange(P.n_modes + 1)
+    rows = lambda k: SimpleNamespace(R0=np.full(k, R0), D_of=dynamic_stiffness_of_speed(p, 2.2e5, n),
+                                     Fz=np.arange(1.0, k + 1) * 1000, V=np.full(k, V), kappa=np.zeros(k))
+    good = 1 / (0.97 * R0)
+    check_rolling(rows(1), np.array([good]), np.array([V * good]), "free rolling")
+    for mu, omega in ((-1 / R0, V * good), (1 / 4e-4, V * good), (1 / (2 * R0), V * good),
+                      (good, 1.01 * omega_crit)):
+        with pytest.raises(RuntimeError, match=r"^ring-brush fixed point \(free rolling\): 1 trace\(s\) reached "
+                                               r"no steady rolling .*load_N=2000,"):
+            check_rolling(rows(2), np.array([good, mu]), np.array([V * good, omega]), "free rolling")
