@@ -117,6 +117,20 @@ def solve_conforming(p, c, h, l_cur, R0, nm, a_start, start_half):
         reach[srows] = np.maximum(st[-3], -st[-2])  # the start's farthest contact edge [m]
     dx = starts[0][2].dx
     halves = _grid_half(reach, dx, start_half)  # each trace's grid, from its own start contact
+    solved, todo = [], ok.copy()  # (rows, half, result); a trace solved again replaces its entry
+    while todo.any():
+        over = np.zeros(B, bool)
+        for srows, sh, sgrid, start in starts:
+            for half in np.unique(halves[srows][todo[srows]]):
+                local = np.flatnonzero(todo[srows] & (halves[srows] == half))
+                grp, half = srows[local], int(half)
+                sub = _coupled_on_cut(p, c, h, nm, l_cur, R0v, D_of, D0, grp, local, start, sh, sgrid, half)
+                solved.append((grp, half, sub))
+                over[grp] = sub["overflow"]
+        # A contact that outgrew a grid cut short of the start's (pushed forward by a high slip ratio,
+        # say) would outgrow the same cut on block.py's wider window: it is solved on a wider cut first.
+        todo = over & (halves < start_half)
+        halves[todo] = _wider(halves[todo], start_half[todo])
     out_half = halves[ok].max() if ok.any() else int(start_half.max())
     G = 2 * out_half + 1
     out = {"C": np.full((B, N1), np.nan + 0j), "q_z": np.zeros((B, G)), "tau": np.zeros((B, G)),
@@ -124,31 +138,41 @@ def solve_conforming(p, c, h, l_cur, R0, nm, a_start, start_half):
            "key": (-out_half * h, h, G)}
     for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used", "slip_ratio"):
         out[k] = np.full((B, 1), np.nan)
-    for srows, sh, sgrid, start in starts:  # a contact that reached the grid's ends is solved again (block.py)
-        for half in np.unique(halves[srows][ok[srows]]):
-            local = np.flatnonzero(ok[srows] & (halves[srows] == half))
-            grp, half = srows[local], int(half)
-            cut = sh - half
-            sub_key = (-half * h, h, 2 * half + 1)
-            sub_grid = contact_grid(sub_key, R, nm) if cut else sgrid
-            if cut:
-                A, A_K = preconditioner(sub_grid, D0[grp])
-                factors = newton_factors(grp.size, A.shape[1])
-            else:
-                A, A_K, *factors = (v[local] for v in start[2:7])
-            sub_start = [start[0][local, cut:cut + sub_key[2]], start[1][local], A, A_K, *factors,
-                         start[-3][local], start[-2][local]]
-            sub = _coupled(_rows(p, grp), {k: v[grp] for k, v in c.items()}, sub_grid,
-                           l_cur[grp] if np.ndim(l_cur) else l_cur, R0v[grp], D_of.take(grp), D0[grp], sub_start)
-            off = out_half - half
-            for k, v in sub.items():
-                if k == "iterations":
-                    out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
-                elif k in ("q_z", "tau", "slide"):
-                    out[k][grp, off:off + sub_key[2]] = v
-                elif k != "key":
-                    out[k][grp] = v
+    for grp, half, sub in solved:  # a contact that reached the start grid's ends is solved again (block.py)
+        off = out_half - half
+        for k, v in sub.items():
+            if k == "iterations":
+                out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
+            elif k in ("q_z", "tau", "slide"):
+                out[k][grp] = 0.0
+                out[k][grp, off:off + 2 * half + 1] = v
+            elif k != "key":
+                out[k][grp] = v
     return out
+
+
+def _coupled_on_cut(p, c, h, nm, l_cur, R0v, D_of, D0, grp, local, start, sh, sgrid, half):
+    """:func:`_coupled` for rows ``grp`` (``local`` within their start group of half ``sh``, grid
+    ``sgrid``, result ``start``) on the start grid cut to ``half`` points either side."""
+    cut = sh - half
+    sub_key = (-half * h, h, 2 * half + 1)
+    sub_grid = contact_grid(sub_key, sgrid.R, nm) if cut else sgrid
+    if cut:
+        A, A_K = preconditioner(sub_grid, D0[grp])
+        factors = newton_factors(grp.size, A.shape[1])
+    else:
+        A, A_K, *factors = (v[local] for v in start[2:7])
+    sub_start = [start[0][local, cut:cut + sub_key[2]], start[1][local], A, A_K, *factors,
+                 start[-3][local], start[-2][local]]
+    return _coupled(_rows(p, grp), {k: v[grp] for k, v in c.items()}, sub_grid,
+                    l_cur[grp] if np.ndim(l_cur) else l_cur, R0v[grp], D_of.take(grp), D0[grp], sub_start)
+
+
+def _wider(half, cap):
+    """Half point counts two rungs of _HALF_LADDER (1.56 times) above ``half``, at most ``cap``."""
+    ladder = np.array(_HALF_LADDER)
+    wider = ladder[np.minimum(np.searchsorted(ladder, half, side="right") + 1, ladder.size - 1)]
+    return np.minimum(np.maximum(wider, half + 4), cap)
 
 
 def _grid_half(reach, dx, cap):

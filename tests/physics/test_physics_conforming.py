@@ -316,3 +316,18 @@ def test_slip_only_brush_on_a_saddle_pressure_sticks_again_and_converges():
     sliding = sol["sliding"][0][inside] > 0
     onset = np.argmax(sliding)
     assert sliding.any() and np.all(sliding[onset + 1:])
+
+
+def test_a_contact_pushed_forward_by_a_high_slip_ratio_is_solved_on_a_wider_cut():
+    """8.3 kN at 244 kPa on a soft tyre with high friction: driving at slip ratio 0.177 pushes the
+    leading edge past the coupled stages' grid, which is cut to the vertical start's contact. A
+    wider window rebuilt the same cut, so the contact overflowed it until the window's cap, and
+    simulate_batch refused the trace as "load_N too high for pressure_Pa" for a contact of normal
+    length. Now the cut widens first: the traction rises towards mu_d F_z with the slip ratio."""
+    soft = dict(mu_s=1.2658, mu_d=1.1815, zeta=0.0761, unitire_lambda=0.1461, unitire_skew=0.0942,
+                k_w=8.184e5, k_v=2.262e5, E=6.829e8, k_x=1.1604e7, E_tread=4.505e6, G_t=1.327e6)
+    load = 8255.62
+    r = simulate_batch(P, load, 2.4412e5, 36.9, [0.1, 0.177, 0.25], P.l - 6.51e-3, n_angles=128, **soft)
+    assert np.all(np.diff(r.Fx_N) > 0) and r.Fx_N[-1] < soft["mu_d"] * load
+    assert np.all(r.sliding_fraction > 0.5) and np.all(np.diff(r.sliding_fraction) > 0)
+    assert r.contact_half_length_m.max() < 0.3 * (P.R + 0.5 * P.h + P.l - 6.51e-3)  # far inside the 0.45 R0 cap
