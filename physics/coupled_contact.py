@@ -138,13 +138,14 @@ def solve_conforming(p, c, h, l_cur, R0, nm, a_start, start_half):
            "key": (-out_half * h, h, G)}
     for k in ("rho", "x_le", "x_te", "rolling_radius", "omega", "mu_s_used", "slip_ratio"):
         out[k] = np.full((B, 1), np.nan)
-    for grp, half, sub in solved:  # a contact that reached the start grid's ends is solved again (block.py)
+    # In order: a trace solved again on a wider cut overwrites all its narrower cut held. A contact that
+    # reached the start grid's ends is solved again on a wider window (block.py).
+    for grp, half, sub in solved:
         off = out_half - half
         for k, v in sub.items():
             if k == "iterations":
                 out[k] = tuple(max(a, b) for a, b in zip(out[k], v))
             elif k in ("q_z", "tau", "slide"):
-                out[k][grp] = 0.0
                 out[k][grp, off:off + 2 * half + 1] = v
             elif k != "key":
                 out[k][grp] = v
